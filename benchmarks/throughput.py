@@ -1,0 +1,178 @@
+"""Env throughput: steps/s of ``CarNav-v0`` (random actions, auto-reset, no rendering).
+
+Figures: single process through ``gymnasium.make`` at 181 and 361 beams, a
+2-worker ``AsyncVectorEnv`` and an 8-env ``SyncVectorEnv`` (total steps/s), the
+median reset time, and the resident memory one env adds to a process. Also a
+per-part breakdown of one step (what dominates it).
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import carnav_env  # noqa: F401
+from carnav_env.config import CarNavConfig, LidarConfig
+
+
+def _config(n_beams: int) -> CarNavConfig:
+    return CarNavConfig(lidar=LidarConfig(n_beams=n_beams))
+
+
+def env_steps_per_second(
+    n_beams: int = 181, steps: int = 20_000, scenario: str = "random", seed: int = 0
+) -> float:
+    """Single-process steps/s through ``gym.make`` with auto-reset on episode end."""
+    env = gym.make("CarNav-v0", scenario=scenario, config=_config(n_beams))
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform(-1, 1, (4096, 2)).astype(np.float32)
+    env.reset(seed=seed)
+    for i in range(200):  # warm-up (numba dispatch, caches)
+        _, _, term, trunc, _ = env.step(actions[i])
+        if term or trunc:
+            env.reset()
+    gc.collect()
+    t0 = time.perf_counter()
+    for i in range(steps):
+        _, _, term, trunc, _ = env.step(actions[i & 4095])
+        if term or trunc:
+            env.reset()
+    dt = time.perf_counter() - t0
+    env.close()
+    return steps / dt
+
+
+def vector_steps_per_second(
+    num_envs: int, mode: str, n_beams: int = 181, steps: int = 4000
+) -> float:
+    """Total steps/s of a gymnasium vector env (``mode`` = ``sync`` or ``async``)."""
+    envs = gym.make_vec(
+        "CarNav-v0",
+        num_envs=num_envs,
+        vectorization_mode=mode,
+        scenario="random",
+        config=_config(n_beams),
+    )
+    rng = np.random.default_rng(0)
+    envs.reset(seed=0)
+    for _ in range(50):
+        envs.step(rng.uniform(-1, 1, (num_envs, 2)).astype(np.float32))
+    n = max(steps // num_envs, 1)
+    acts = rng.uniform(-1, 1, (n, num_envs, 2)).astype(np.float32)
+    t0 = time.perf_counter()
+    for i in range(n):
+        envs.step(acts[i])
+    dt = time.perf_counter() - t0
+    envs.close()
+    return n * num_envs / dt
+
+
+def median_reset_ms(resets: int = 300, scenario: str = "random") -> float:
+    """Median wall time of ``reset()`` [ms] (new layout each time)."""
+    env = gym.make("CarNav-v0", scenario=scenario)
+    env.reset(seed=0)
+    times = []
+    for i in range(resets):
+        t0 = time.perf_counter()
+        env.reset(seed=i)
+        times.append(time.perf_counter() - t0)
+    env.close()
+    return 1e3 * statistics.median(times)
+
+
+def _rss_mb() -> float:
+    with open(f"/proc/{os.getpid()}/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def resident_memory_mb(n_envs: int = 4) -> tuple[float, float]:
+    """(process RSS with one env [MB], extra RSS per additional env [MB])."""
+    envs = [gym.make("CarNav-v0", scenario="random")]
+    envs[0].reset(seed=0)
+    for _ in range(100):
+        envs[0].step(envs[0].action_space.sample())
+    gc.collect()
+    one = _rss_mb()
+    for i in range(1, n_envs):
+        e = gym.make("CarNav-v0", scenario="random")
+        e.reset(seed=i)
+        for _ in range(100):
+            e.step(e.action_space.sample())
+        envs.append(e)
+    gc.collect()
+    per = (_rss_mb() - one) / (n_envs - 1)
+    for e in envs:
+        e.close()
+    return one, per
+
+
+def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
+    """Median µs of the parts of one step: physics, lidar, perception, full step."""
+    from carnav_env import sensors
+    from carnav_env.vehicle import integrate_with_centres
+
+    env = gym.make("CarNav-v0", scenario="random", config=_config(n_beams))
+    env.reset(seed=1)
+    base = env.unwrapped
+    cfg = base.config
+    veh = cfg.vehicle
+
+    def timeit(fn) -> float:
+        ts = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+        return 1e6 * statistics.median(ts)
+
+    def physics():
+        _, centres = integrate_with_centres(
+            base._vstate, 0.5, 0.0, veh.wheelbase, veh.max_steer, cfg.physics_dt, cfg.substeps,
+            True,
+        )
+        base._world.first_collision(centres)
+
+    pose = base._pose
+    ranges = sensors.lidar_scan(pose, base._geometry, cfg.lidar, base.np_random)
+    out = {
+        "physics (RK4 + pymunk contacts, per decision)": timeit(physics),
+        "lidar scan": timeit(lambda: sensors.lidar_scan(pose, base._geometry, cfg.lidar)),
+        "observe (sensors + perception + obs)": timeit(base._observe),
+    }
+    _ = ranges
+    a = np.zeros(2, dtype=np.float32)
+
+    def full():
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+
+    out["full step through gym.make"] = timeit(full)
+    env.close()
+    return out
+
+
+def bench(quick: bool) -> list[tuple[str, float, str]]:
+    """Rows for ``carnav bench``."""
+    steps = 3000 if quick else 20_000
+    rows: list[tuple[str, float, str]] = []
+    rows.append(("CarNav-v0 steps/s, 181 beams, 1 process", env_steps_per_second(181, steps), "1/s"))
+    rows.append(("CarNav-v0 steps/s, 361 beams, 1 process", env_steps_per_second(361, steps), "1/s"))
+    rows.append(
+        ("AsyncVectorEnv 2 workers, 181 beams (total)", vector_steps_per_second(2, "async"), "1/s")
+    )
+    rows.append(
+        ("SyncVectorEnv 8 envs, 181 beams (total)", vector_steps_per_second(8, "sync"), "1/s")
+    )
+    rows.append(("median reset", median_reset_ms(100 if quick else 300), "ms"))
+    one, per = resident_memory_mb()
+    rows.append(("process RSS with one env", one, "MB"))
+    rows.append(("extra RSS per additional env", per, "MB"))
+    for name, us in step_breakdown(reps=500 if quick else 2000).items():
+        rows.append((name, us, "µs"))
+    return rows

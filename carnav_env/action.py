@@ -1,0 +1,39 @@
+"""Action part of ``CarNav-v0``: normalised [-1, 1]² → (front-axle speed, steering rate)."""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from carnav_env.config import VehicleParams
+
+
+def action_space() -> spaces.Box:
+    """``Box(-1, 1, (2,), float32)``: [speed command, steering-rate command]."""
+    return spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+
+def decode_action(action: object, vehicle: VehicleParams) -> tuple[float, float]:
+    """Map a normalised action to (u1 [m/s], φ̇ [rad/s]).
+
+    ``action[0]`` · v_max is the front-axle speed u1 (negative: reverse);
+    ``action[1]`` · φ̇_max is the steering-angle rate. Values outside [-1, 1]
+    are clipped.
+
+    Raises:
+        ValueError: if the action is not two numbers or holds NaN or ±inf.
+    """
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (2,):
+        raise ValueError(f"action must have shape (2,), got shape {a.shape}: {action!r}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
+    s = min(max(float(a[0]), -1.0), 1.0)
+    r = min(max(float(a[1]), -1.0), 1.0)
+    return s * vehicle.max_speed, r * vehicle.max_steer_rate
+
+
+def encode_action(u1: float, steer_rate: float, vehicle: VehicleParams) -> np.ndarray:
+    """Inverse of :func:`decode_action`, saturated to [-1, 1] (float32)."""
+    a = np.array([u1 / vehicle.max_speed, steer_rate / vehicle.max_steer_rate], dtype=np.float32)
+    return np.clip(a, -1.0, 1.0, out=a)

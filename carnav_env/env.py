@@ -1,0 +1,272 @@
+"""``CarNav-v0``: a car-like robot reaching a goal among obstacles with lidar, GNSS and IMU.
+
+The env is a thin composition of pure parts: the kinematic car model
+(:mod:`carnav_env.vehicle`), the pymunk world for contacts (:mod:`carnav_env.world`),
+the simulated sensors (:mod:`carnav_env.sensors`) and the paper's perception
+(:mod:`carnav_env.perception`), which builds the occupancy grid from those sensors
+exactly as the hardware adapter does on the vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from carnav_env import perception as perception_mod
+from carnav_env import sensors
+from carnav_env.action import action_space, decode_action
+from carnav_env.config import CarNavConfig, from_dict
+from carnav_env.geometry import wrap_angle
+from carnav_env.observation import make_state, observation_space, state_bounds
+from carnav_env.render import render_top_down
+from carnav_env.reward import reward_terms, total_reward
+from carnav_env.scenarios import Layout, Scenario, make_scenario
+from carnav_env.vehicle import integrate_with_centres, state_from_centre
+from carnav_env.world import World
+
+
+class CarNavEnv(gym.Env):
+    """Navigate an Ackermann ATV (1.2 m × 0.8 m) to a target among static obstacles.
+
+    ## Description
+    Re-enacts Boonyarak & Prempraneerach's electric ATV: a 180° laser, GNSS and
+    IMU feed an occupancy grid (paper §2) from which a policy must steer to the
+    target. The world frame is planar: x east, y north, heading counter-clockwise
+    from +x. The car follows the kinematic model of ALGORITHMS §4.1 (front-axle
+    reference point), integrated with RK4 at ``physics_hz``; the policy acts at
+    ``decision_hz`` and each action is held over the physics steps in between.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``
+
+    | index | meaning | physical value |
+    |---|---|---|
+    | 0 | front-axle speed command u1 | ``action[0] · max_speed`` [m/s]; < 0 reverses |
+    | 1 | steering-angle rate φ̇ | ``action[1] · max_steer_rate`` [rad/s] |
+
+    A planner's u2 = β̇ converts as φ̇ = u2 − θ̇. The steering angle is held within
+    ±``max_steer`` by the actuator's end stops. A NaN or infinite action raises
+    ``ValueError``.
+
+    ## Observation Space
+    ``Dict`` with ``scan`` (ranges [m]), ``grid`` (uint8 ``(1, 64, 64)`` egocentric
+    crop of the occupancy-probability map) and ``state`` (goal in the body frame,
+    speed, steering angle, yaw rate); see :mod:`carnav_env.observation`. The grid
+    and the goal coordinates use the pose *estimated* from GNSS + IMU, never the
+    ground truth.
+
+    ## Rewards
+    Weighted named terms ``progress``, ``collision``, ``goal``, ``time`` and
+    ``smoothness`` (:class:`carnav_env.config.RewardConfig`); the unweighted values
+    are in ``info["reward_terms"]``.
+
+    ## Starting State
+    The scenario's start pose with zero steering angle and zero speed.
+
+    ## Episode End
+    ``terminated`` when the car centre is within ``goal_tolerance`` of the target
+    or the footprint touches an obstacle; ``truncated`` by ``max_episode_steps``
+    (1200 decisions = 60 s for ``CarNav-v0``).
+
+    ## Arguments
+    ``gymnasium.make("CarNav-v0", scenario="paper", config=CarNavConfig(...),
+    scenario_options={...}, render_mode="rgb_array")``. ``scenario`` is a name in
+    :data:`carnav_env.scenarios.SCENARIOS` or any object with ``sample(rng)``;
+    ``scenario_options`` are the named scenario's dataclass fields (e.g.
+    ``{"difficulty": 0.8}`` for ``random``); ``config`` may also be a nested dict.
+
+    ## Info
+    ``pose`` [x, y, θ] true car centre, ``estimated_pose`` (GNSS + IMU),
+    ``steer`` [rad], ``speed`` [m/s], ``collision``, ``goal_reached``,
+    ``distance_to_goal`` [m], ``sim_time`` [s], ``reward_terms``.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper",
+        config: CarNavConfig | dict[str, Any] | None = None,
+        scenario_options: dict[str, Any] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        """Build the env; see the class docstring for the arguments."""
+        if config is None:
+            config = CarNavConfig()
+        elif isinstance(config, dict):
+            config = from_dict(CarNavConfig, config)
+        elif not isinstance(config, CarNavConfig):
+            raise ValueError(f"config must be a CarNavConfig or a dict, got {config!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode={render_mode!r} is not supported; use one of "
+                f"{self.metadata['render_modes']} or None"
+            )
+        if isinstance(scenario, str):
+            self.scenario: Scenario = make_scenario(scenario, **(scenario_options or {}))
+            self.scenario_name = scenario
+        elif hasattr(scenario, "sample"):
+            if scenario_options:
+                raise ValueError("scenario_options only apply to a scenario given by name")
+            self.scenario = scenario
+            self.scenario_name = type(scenario).__name__
+        else:
+            raise ValueError(f"scenario must be a name or have sample(rng), got {scenario!r}")
+        self.config = config
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": int(round(config.decision_hz))}
+        self.observation_space = observation_space(config)
+        self.action_space = action_space()
+
+        self._state_low, self._state_high = state_bounds(config)
+        self._world = World(config.vehicle)
+        self.layout: Layout | None = None
+        self.perception: perception_mod.PerceptionPipeline | None = None
+        self.last_scan_points = np.zeros((0, 2))
+        self._use_rk4 = config.integrator == "rk4"
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Sample a layout from the scenario and place the car at its start pose."""
+        super().reset(seed=seed)
+        cfg = self.config
+        layout = self.scenario.sample(self.np_random)
+        self.layout = layout
+        self._walls = layout.walls
+        self._world.set_layout(layout, walls=self._walls)
+        self._geometry = layout.geometry(walls=self._walls)
+        self._target = np.asarray(layout.target, dtype=np.float64)
+
+        spec = perception_mod.GridSpec.covering(layout.bounds, cfg.grid)
+        if self.perception is None:
+            self.perception = perception_mod.PerceptionPipeline(cfg, spec)
+        else:
+            self.perception.reset(spec)
+        self._gnss_state = sensors.GnssState() if hasattr(sensors, "GnssState") else None
+
+        self._vstate = state_from_centre(layout.start, 0.0, cfg.vehicle)
+        self._pose = np.asarray(layout.start, dtype=np.float64)
+        self._world.set_car_pose(*self._pose)
+        self._speed = 0.0
+        self._steer = 0.0
+        self._sim_time = 0.0
+        self._prev_action = (0.0, 0.0)
+        self._distance = float(math.dist(self._pose[:2], self._target))
+        self._collision = self._world.in_collision()
+        self._goal = self._distance <= cfg.goal_tolerance
+        obs = self._observe()
+        info = self._info({t: 0.0 for t in ("progress", "collision", "goal", "time", "smoothness")})
+        return obs, info
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """Hold the action over ``substeps`` physics steps, sense, perceive and observe."""
+        if self.layout is None:
+            raise RuntimeError("call reset() before step()")
+        cfg = self.config
+        veh = cfg.vehicle
+        u1, steer_rate = decode_action(action, veh)
+        if math.isfinite(veh.max_accel):
+            dv = veh.max_accel * cfg.dt
+            u1 = min(max(u1, self._speed - dv), self._speed + dv)
+
+        states, centres = integrate_with_centres(
+            self._vstate,
+            u1,
+            steer_rate,
+            veh.wheelbase,
+            veh.max_steer,
+            cfg.physics_dt,
+            cfg.substeps,
+            self._use_rk4,
+        )
+        k = self._world.first_collision(centres)
+        if k >= 0:
+            self._collision = True
+        else:
+            k = cfg.substeps - 1
+        self._vstate = states[k].copy()
+        self._pose = centres[k].copy()
+        self._sim_time += (k + 1) * cfg.physics_dt
+        self._speed = u1
+        self._steer = wrap_angle(float(self._vstate[3] - self._vstate[2]))
+
+        prev_distance = self._distance
+        self._distance = float(math.dist(self._pose[:2], self._target))
+        self._goal = self._distance <= cfg.goal_tolerance and not self._collision
+
+        obs = self._observe()
+        act = (u1 / veh.max_speed, steer_rate / veh.max_steer_rate)
+        terms = reward_terms(
+            prev_distance,
+            self._distance,
+            self._collision,
+            self._goal,
+            (k + 1) * cfg.physics_dt,
+            act,
+            self._prev_action,
+        )
+        self._prev_action = act
+        reward = total_reward(terms, cfg.reward)
+        terminated = self._collision or self._goal
+        return obs, reward, terminated, False, self._info(terms)
+
+    def render(self) -> np.ndarray | None:
+        """Top-down RGB image of the world, the car, its beams and the target."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; nothing to render")
+            return None
+        if self.layout is None:
+            raise RuntimeError("call reset() before render()")
+        return render_top_down(
+            self.layout,
+            self._pose,
+            self._steer,
+            self.last_scan_points,
+            self.config,
+            walls=self._walls,
+        )
+
+    # ---------------------------------------------------------------- internals
+    def _observe(self) -> dict[str, np.ndarray]:
+        cfg = self.config
+        rng = self.np_random
+        ranges = sensors.lidar_scan(self._pose, self._geometry, cfg.lidar, rng)
+        fix, self._gnss_state = sensors.gnss_fix(
+            self._pose, cfg.gnss, self._gnss_state, self._sim_time, rng
+        )
+        attitude = sensors.imu_attitude(self._pose, cfg.imu, rng)
+        result = self.perception.step(ranges, fix, attitude)
+        self._estimated_pose = result.pose
+        self.last_scan_points = result.points
+        ex, ey, eth = (float(v) for v in result.pose)
+        dx, dy = self._target[0] - ex, self._target[1] - ey
+        c, s = math.cos(eth), math.sin(eth)
+        goal_body = (c * dx + s * dy, -s * dx + c * dy)
+        yaw_rate = self._speed / cfg.vehicle.wheelbase * math.sin(self._steer)
+        state = make_state(
+            goal_body, self._speed, self._steer, yaw_rate, self._state_low, self._state_high
+        )
+        return {"scan": ranges, "grid": result.crop, "state": state}
+
+    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+        return {
+            "pose": self._pose.copy(),
+            "estimated_pose": np.array(self._estimated_pose, dtype=np.float64),
+            "steer": self._steer,
+            "speed": self._speed,
+            "collision": self._collision,
+            "goal_reached": self._goal,
+            "distance_to_goal": self._distance,
+            "sim_time": self._sim_time,
+            "reward_terms": terms,
+        }

@@ -1,0 +1,149 @@
+"""Exact 2-D ray casting against discs and line segments (the lidar's geometry kernel).
+
+A compiled (numba) loop over beams × primitives. Each beam is the ray
+``o + t·(cos a, sin a)``, ``t ∈ [0, max_range]``; the returned range is the
+smallest ``t`` at which it *enters* a disc or crosses a segment, else ``max_range``.
+This matches pymunk's ``segment_query_first`` (the test oracle) to float precision:
+a ray that starts inside a disc does not hit that disc, as in Chipmunk.
+
+Obstacle primitives are culled per scan by a bounding-circle test against the
+beam fan, so far-away obstacles cost one distance check per scan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+
+def _as_array(value: object, cols: int, name: str) -> NDArray[np.float64]:
+    arr = np.ascontiguousarray(value, dtype=np.float64).reshape(-1, cols)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"WorldGeometry.{name} contains non-finite values: {arr}")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class WorldGeometry:
+    """Static obstacle primitives in world coordinates.
+
+    Attributes:
+        circles: ``(N, 3)`` discs ``[cx, cy, r]`` [m].
+        segments: ``(M, 4)`` segments ``[x0, y0, x1, y1]`` [m]: walls and polygon edges.
+    """
+
+    circles: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    segments: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "circles", _as_array(self.circles, 3, "circles"))
+        object.__setattr__(self, "segments", _as_array(self.segments, 4, "segments"))
+        if np.any(self.circles[:, 2] <= 0):
+            raise ValueError(f"WorldGeometry.circles radii must be > 0, got {self.circles[:, 2]}")
+
+
+@numba.njit(cache=True, nogil=True)
+def _cast(ox, oy, angles, max_range, circles, segments, out):  # noqa: D103
+    nb = angles.shape[0]
+    for b in range(nb):
+        out[b] = max_range
+    # Cull primitives that cannot be hit within max_range.
+    nc = circles.shape[0]
+    ns = segments.shape[0]
+    keep_c = np.empty(nc, dtype=np.int64)
+    kc = 0
+    for i in range(nc):
+        dx = circles[i, 0] - ox
+        dy = circles[i, 1] - oy
+        if np.sqrt(dx * dx + dy * dy) - circles[i, 2] <= max_range:
+            keep_c[kc] = i
+            kc += 1
+    keep_s = np.empty(ns, dtype=np.int64)
+    ks = 0
+    for i in range(ns):
+        ax = segments[i, 0] - ox
+        ay = segments[i, 1] - oy
+        ex = segments[i, 2] - segments[i, 0]
+        ey = segments[i, 3] - segments[i, 1]
+        ee = ex * ex + ey * ey
+        u = 0.0
+        if ee > 0.0:
+            u = min(max(-(ax * ex + ay * ey) / ee, 0.0), 1.0)
+        px = ax + u * ex
+        py = ay + u * ey
+        if np.sqrt(px * px + py * py) <= max_range:
+            keep_s[ks] = i
+            ks += 1
+    for b in range(nb):
+        dx = np.cos(angles[b])
+        dy = np.sin(angles[b])
+        best = max_range
+        for k in range(kc):
+            i = keep_c[k]
+            fx = ox - circles[i, 0]
+            fy = oy - circles[i, 1]
+            bb = dx * fx + dy * fy
+            cc = fx * fx + fy * fy - circles[i, 2] * circles[i, 2]
+            disc = bb * bb - cc
+            if disc < 0.0:
+                continue
+            t = -bb - np.sqrt(disc)
+            if 0.0 <= t < best:
+                best = t
+        for k in range(ks):
+            i = keep_s[k]
+            x0 = segments[i, 0]
+            y0 = segments[i, 1]
+            ex = segments[i, 2] - x0
+            ey = segments[i, 3] - y0
+            denom = dx * ey - dy * ex
+            if denom == 0.0:
+                continue
+            wx = x0 - ox
+            wy = y0 - oy
+            t = (wx * ey - wy * ex) / denom
+            if t < 0.0 or t >= best:
+                continue
+            s = (wx * dy - wy * dx) / denom
+            if 0.0 <= s <= 1.0:
+                best = t
+        out[b] = best
+    return out
+
+
+def cast_rays(
+    origin_x: float,
+    origin_y: float,
+    angles_world: NDArray[np.float64],
+    max_range: float,
+    geometry: WorldGeometry,
+    out: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """Ranges [m] of rays from ``(origin_x, origin_y)`` at world angles [rad].
+
+    Args:
+        origin_x: Ray origin x [m].
+        origin_y: Ray origin y [m].
+        angles_world: ``(B,)`` world-frame ray directions [rad].
+        max_range: Range reported when nothing is hit [m].
+        geometry: Obstacle primitives.
+        out: Optional ``(B,)`` float64 output buffer.
+
+    Returns:
+        ``(B,)`` float64 ranges in ``[0, max_range]``.
+    """
+    angles = np.ascontiguousarray(angles_world, dtype=np.float64)
+    if out is None:
+        out = np.empty(angles.shape[0], dtype=np.float64)
+    return _cast(
+        float(origin_x),
+        float(origin_y),
+        angles,
+        float(max_range),
+        geometry.circles,
+        geometry.segments,
+        out,
+    )

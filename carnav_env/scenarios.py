@@ -1,0 +1,310 @@
+"""Named, seeded scenarios (ALGORITHMS §5) that produce obstacle layouts.
+
+World frame: x east, y north, heading counter-clockwise from +x; metres, radians.
+Every scenario is a frozen dataclass with ``sample(rng) -> Layout``; all random
+draws come from the generator passed in (the env's ``np_random``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from carnav_env.raycast import WorldGeometry
+
+
+def box_polygon(cx: float, cy: float, sx: float, sy: float, angle: float = 0.0) -> NDArray:
+    """Counter-clockwise vertices (4, 2) of an sx × sy box centred at (cx, cy), rotated by angle."""
+    hx, hy = 0.5 * sx, 0.5 * sy
+    local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+    c, s = math.cos(angle), math.sin(angle)
+    return local @ np.array([[c, s], [-s, c]]) + np.array([cx, cy])
+
+
+def _polygon_edges(poly: NDArray) -> NDArray:
+    return np.hstack([poly, np.roll(poly, -1, axis=0)])
+
+
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """One episode's world: obstacles, start pose and target.
+
+    Attributes:
+        circles: ``(N, 3)`` discs ``[cx, cy, r]`` [m].
+        polygons: Convex polygons, each ``(K, 2)`` counter-clockwise vertices [m].
+        start: Car-centre start pose (x [m], y [m], θ [rad]); steering starts at 0.
+        target: Target position (x, y) [m].
+        bounds: Arena (x_min, y_min, x_max, y_max) [m]; walls stand here when enabled.
+        walls: Whether this scenario puts boundary walls on the arena by default.
+    """
+
+    circles: NDArray[np.float64]
+    polygons: tuple[NDArray[np.float64], ...]
+    start: tuple[float, float, float]
+    target: tuple[float, float]
+    bounds: tuple[float, float, float, float]
+    walls: bool = False
+
+    def __post_init__(self) -> None:
+        circles = np.asarray(self.circles, dtype=np.float64).reshape(-1, 3)
+        object.__setattr__(self, "circles", circles)
+        polys = tuple(np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in self.polygons)
+        for p in polys:
+            if p.shape[0] < 3:
+                raise ValueError(f"Layout.polygons: a polygon needs >= 3 vertices, got {p}")
+            area2 = float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
+            if area2 <= 0:
+                raise ValueError(f"Layout.polygons: vertices must be counter-clockwise, got {p}")
+        object.__setattr__(self, "polygons", polys)
+        x0, y0, x1, y1 = self.bounds
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"Layout.bounds={self.bounds} must be (x_min, y_min, x_max, y_max)")
+
+    def wall_segments(self) -> NDArray[np.float64]:
+        """The four boundary-wall segments (4, 4) on :attr:`bounds`."""
+        x0, y0, x1, y1 = self.bounds
+        return _polygon_edges(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]))
+
+    def geometry(self, walls: bool | None = None) -> WorldGeometry:
+        """Ray-casting primitives: the discs, every polygon edge and (optionally) the walls."""
+        walls = self.walls if walls is None else walls
+        segs = [_polygon_edges(p) for p in self.polygons]
+        if walls:
+            segs.append(self.wall_segments())
+        segments = np.vstack(segs) if segs else np.zeros((0, 4))
+        return WorldGeometry(self.circles, segments)
+
+
+class Scenario(Protocol):
+    """Anything that samples a :class:`Layout` from a random generator."""
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """Draw one layout."""
+        ...
+
+
+@dataclass(frozen=True)
+class PaperScenario:
+    """Target seeking with two static discs (paper Fig. 8, ALGORITHMS §5.1)."""
+
+    obstacle_radius: float = 1.0
+    """Radius of both discs [m] (not stated in the paper; 0.5–3 m all work)."""
+
+    def __post_init__(self) -> None:
+        if not (self.obstacle_radius > 0 and math.isfinite(self.obstacle_radius)):
+            raise ValueError(f"PaperScenario.obstacle_radius={self.obstacle_radius!r} must be > 0")
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """The fixed layout (the rng is unused)."""
+        r = self.obstacle_radius
+        return Layout(
+            circles=np.array([[6.0, 10.0, r], [20.0, 20.0, r]]),
+            polygons=(),
+            start=(0.0, 0.0, 0.0),
+            target=(30.0, 30.0),
+            bounds=(-5.0, -5.0, 35.0, 35.0),
+        )
+
+
+@dataclass(frozen=True)
+class PaperDetectionScenario:
+    """Obstacle-detection run of paper Figs. 6–7 (ALGORITHMS §5.2, its suggested layout).
+
+    The robot drives along y = 50 from left to right; a disc of radius 4 at (45, 60)
+    and a 6 × 4 rectangle with its lower-left corner at (60, 38) lie within 15 cells.
+    """
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """The fixed layout (the rng is unused)."""
+        return Layout(
+            circles=np.array([[45.0, 60.0, 4.0]]),
+            polygons=(box_polygon(63.0, 40.0, 6.0, 4.0),),
+            start=(10.0, 50.0, 0.0),
+            target=(80.0, 50.0),
+            bounds=(0.0, 0.0, 100.0, 100.0),
+        )
+
+
+@dataclass(frozen=True)
+class ExperimentBoxScenario:
+    """The paper's field experiment (§5.3) in the project frame.
+
+    Start (0, 0) heading east, target (16, 0), a 0.6 m × 0.6 m box centred at
+    (8, 0.5), slightly left of the route so the car swerves right (paper Fig. 11).
+    """
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """The fixed layout (the rng is unused)."""
+        return Layout(
+            circles=np.zeros((0, 3)),
+            polygons=(box_polygon(8.0, 0.5, 0.6, 0.6),),
+            start=(0.0, 0.0, 0.0),
+            target=(16.0, 0.0),
+            bounds=(-5.0, -10.0, 25.0, 10.0),
+        )
+
+
+@dataclass(frozen=True)
+class EmptyScenario:
+    """No obstacles: a target at a random distance and bearing ahead of the car."""
+
+    min_distance: float = 5.0
+    """Smallest start–target distance [m]."""
+    max_distance: float = 15.0
+    """Largest start–target distance [m]."""
+    max_bearing: float = math.pi / 2
+    """Largest |bearing| of the target seen from the start pose [rad]."""
+
+    def __post_init__(self) -> None:
+        if not (0 < self.min_distance <= self.max_distance):
+            raise ValueError(
+                f"EmptyScenario: need 0 < min_distance={self.min_distance!r} "
+                f"<= max_distance={self.max_distance!r}"
+            )
+        if not (0 <= self.max_bearing <= math.pi):
+            raise ValueError(f"EmptyScenario.max_bearing={self.max_bearing!r} must be in [0, π]")
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """Start at the origin facing east; the target at a sampled distance and bearing."""
+        d = rng.uniform(self.min_distance, self.max_distance)
+        b = rng.uniform(-self.max_bearing, self.max_bearing)
+        target = (d * math.cos(b), d * math.sin(b))
+        m = self.max_distance + 5.0
+        return Layout(np.zeros((0, 3)), (), (0.0, 0.0, 0.0), target, (-m, -m, m, m))
+
+
+@dataclass(frozen=True)
+class RandomScenario:
+    """A seeded field of discs and boxes between a sampled start and target.
+
+    ``difficulty`` in [0, 1] scales the number of obstacles (from ``min_obstacles``
+    to ``max_obstacles``), their size and how tightly they gather around the
+    straight start–target line. Obstacles never come within ``clearance`` of the
+    start footprint or the target.
+    """
+
+    difficulty: float = 0.5
+    """Difficulty knob in [0, 1]."""
+    min_obstacles: int = 2
+    """Obstacle count at difficulty 0."""
+    max_obstacles: int = 12
+    """Obstacle count at difficulty 1."""
+    min_distance: float = 15.0
+    """Smallest start–target distance [m]."""
+    max_distance: float = 30.0
+    """Largest start–target distance [m]."""
+    box_fraction: float = 0.4
+    """Probability that an obstacle is a box rather than a disc."""
+    clearance: float = 2.5
+    """Minimum gap between any obstacle and the start pose or the target [m]."""
+    walls: bool = True
+    """Put boundary walls round the arena."""
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.difficulty <= 1.0):
+            raise ValueError(f"RandomScenario.difficulty={self.difficulty!r} must be in [0, 1]")
+        if not (0 <= self.min_obstacles <= self.max_obstacles):
+            raise ValueError(
+                f"RandomScenario: need 0 <= min_obstacles={self.min_obstacles!r} "
+                f"<= max_obstacles={self.max_obstacles!r}"
+            )
+        if not (0 < self.min_distance <= self.max_distance):
+            raise ValueError(
+                f"RandomScenario: need 0 < min_distance={self.min_distance!r} "
+                f"<= max_distance={self.max_distance!r}"
+            )
+        if not (0.0 <= self.box_fraction <= 1.0):
+            raise ValueError(f"RandomScenario.box_fraction={self.box_fraction!r} must be in [0, 1]")
+        if not (self.clearance >= 0):
+            raise ValueError(f"RandomScenario.clearance={self.clearance!r} must be >= 0")
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """Draw start, target and obstacles."""
+        d = rng.uniform(self.min_distance, self.max_distance)
+        course = rng.uniform(-math.pi, math.pi)
+        start_heading = course + rng.uniform(-math.pi / 2, math.pi / 2)
+        start = np.zeros(2)
+        target = np.array([d * math.cos(course), d * math.sin(course)])
+        n = round(self.min_obstacles + self.difficulty * (self.max_obstacles - self.min_obstacles))
+        spread = 6.0 - 4.0 * self.difficulty  # lateral std of obstacles about the route [m]
+        size_hi = 1.0 + 1.5 * self.difficulty
+        circles: list[tuple[float, float, float]] = []
+        polys: list[NDArray] = []
+        u = target / d
+        normal = np.array([-u[1], u[0]])
+        attempts = 0
+        while len(circles) + len(polys) < n and attempts < 50 * max(n, 1):
+            attempts += 1
+            along = rng.uniform(0.15, 0.85) * d
+            across = rng.normal(0.0, spread)
+            centre = start + along * u + across * normal
+            is_box = rng.random() < self.box_fraction
+            if is_box:
+                sx, sy = rng.uniform(0.5, size_hi, 2) * 1.5
+                angle = rng.uniform(0, math.pi)
+                reach = 0.5 * math.hypot(sx, sy)
+            else:
+                r = rng.uniform(0.4, size_hi)
+                reach = r
+            if (
+                np.linalg.norm(centre - start) - reach < self.clearance + 0.8
+                or np.linalg.norm(centre - target) - reach < self.clearance
+            ):
+                continue
+            if is_box:
+                polys.append(box_polygon(centre[0], centre[1], sx, sy, angle))
+            else:
+                circles.append((centre[0], centre[1], r))
+        lo = np.minimum(start, target) - 8.0
+        hi = np.maximum(start, target) + 8.0
+        return Layout(
+            circles=np.array(circles).reshape(-1, 3),
+            polygons=tuple(polys),
+            start=(0.0, 0.0, float(start_heading)),
+            target=(float(target[0]), float(target[1])),
+            bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+            walls=self.walls,
+        )
+
+
+SCENARIOS: dict[str, type] = {
+    "paper": PaperScenario,
+    "paper-detection": PaperDetectionScenario,
+    "experiment-box": ExperimentBoxScenario,
+    "random": RandomScenario,
+    "empty": EmptyScenario,
+}
+"""Scenario classes by name."""
+
+
+def make_scenario(name: str, **kwargs: object) -> Scenario:
+    """Build a named scenario; keyword arguments go to its dataclass.
+
+    Raises:
+        ValueError: naming an unknown scenario or setting.
+    """
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; known: {sorted(SCENARIOS)}")
+    cls = SCENARIOS[name]
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise ValueError(f"bad setting for scenario {name!r}: {exc}") from None
+
+
+__all__ = [
+    "Layout",
+    "Scenario",
+    "SCENARIOS",
+    "make_scenario",
+    "box_polygon",
+    "PaperScenario",
+    "PaperDetectionScenario",
+    "ExperimentBoxScenario",
+    "EmptyScenario",
+    "RandomScenario",
+]

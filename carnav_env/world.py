@@ -1,0 +1,96 @@
+"""The pymunk world: static obstacles, the car's footprint and contact detection.
+
+This is the only module that imports pymunk. The car is a kinematic body whose
+pose the kinematic model sets at every physics step; a collision is any overlap
+of its 1.2 m × 0.8 m rectangle with an obstacle shape, found by pymunk's
+``shape_query``. Resets reuse the space: the car body stays, obstacle shapes
+are swapped.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+from numpy.typing import NDArray
+
+from carnav_env.config import VehicleParams
+from carnav_env.scenarios import Layout
+
+CAR_CATEGORY = 0b10
+OBSTACLE_CATEGORY = 0b01
+_RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CAR_CATEGORY)
+
+
+class World:
+    """A pymunk space holding the obstacles of one :class:`Layout` and the car footprint."""
+
+    def __init__(self, vehicle: VehicleParams) -> None:
+        """Create the space and the car's kinematic body (no obstacles yet)."""
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.car_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self.car_shape = pymunk.Poly.create_box(self.car_body, (vehicle.length, vehicle.width))
+        self.car_shape.filter = pymunk.ShapeFilter(categories=CAR_CATEGORY)
+        self.space.add(self.car_body, self.car_shape)
+        self._obstacles: list[pymunk.Shape] = []
+
+    def set_layout(self, layout: Layout, walls: bool) -> None:
+        """Replace the obstacle shapes with those of ``layout`` (walls on its bounds if asked)."""
+        if self._obstacles:
+            self.space.remove(*self._obstacles)
+        static = self.space.static_body
+        shapes: list[pymunk.Shape] = []
+        for cx, cy, r in layout.circles:
+            shapes.append(pymunk.Circle(static, float(r), offset=(float(cx), float(cy))))
+        for poly in layout.polygons:
+            shapes.append(pymunk.Poly(static, [tuple(map(float, v)) for v in poly], radius=0.0))
+        if walls:
+            for x0, y0, x1, y1 in layout.wall_segments():
+                shapes.append(pymunk.Segment(static, (x0, y0), (x1, y1), 0.0))
+        for s in shapes:
+            s.filter = pymunk.ShapeFilter(categories=OBSTACLE_CATEGORY)
+        self.space.add(*shapes)
+        self._obstacles = shapes
+
+    def set_car_pose(self, x: float, y: float, heading: float) -> None:
+        """Move the car's body (its centre) to (x, y) with heading [rad]."""
+        self.car_body.position = (x, y)
+        self.car_body.angle = heading
+
+    def in_collision(self) -> bool:
+        """Whether the car footprint at its current pose overlaps any obstacle."""
+        return bool(self.space.shape_query(self.car_shape))
+
+    def first_collision(self, centre_poses: NDArray[np.float64]) -> int:
+        """Index of the first of ``(K, 3)`` car-centre poses in collision, or −1.
+
+        The car is left at the colliding pose, or at the last pose if none collides.
+        """
+        body = self.car_body
+        query = self.space.shape_query
+        shape = self.car_shape
+        for k in range(centre_poses.shape[0]):
+            body.position = (centre_poses[k, 0], centre_poses[k, 1])
+            body.angle = centre_poses[k, 2]
+            if query(shape):
+                return k
+        return -1
+
+    def distance_to_obstacles(self, point: tuple[float, float], max_distance: float = 100.0) -> float:
+        """Distance from a point to the nearest obstacle surface (negative inside), capped."""
+        hit = self.space.point_query_nearest(point, max_distance, _RAY_FILTER)
+        return max_distance if hit is None else float(hit.distance)
+
+    def segment_query_first(
+        self, start: tuple[float, float], end: tuple[float, float]
+    ) -> float | None:
+        """Distance from ``start`` to the first obstacle along the segment, or None.
+
+        pymunk's own ray cast, the oracle the compiled lidar is tested against.
+        """
+        hit = self.space.segment_query_first(start, end, 0.0, _RAY_FILTER)
+        if hit is None:
+            return None
+        return hit.alpha * math.dist(start, end)

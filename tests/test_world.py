@@ -1,0 +1,70 @@
+"""Contacts through pymunk: driving into a disc, a box and a wall ends in a collision."""
+
+import math
+
+import numpy as np
+import pytest
+
+from carnav_env.config import VehicleParams
+from carnav_env.scenarios import Layout, box_polygon
+from carnav_env.vehicle import integrate_with_centres, state_from_centre
+from carnav_env.world import World
+
+P = VehicleParams()
+
+
+def _layout(circles=(), polygons=()):
+    return Layout(np.array(circles, float).reshape(-1, 3), tuple(polygons), (0, 0, 0), (50, 0),
+                  (-10.0, -10.0, 20.0, 10.0))
+
+
+def _drive_until_contact(layout, walls=False):
+    world = World(P)
+    world.set_layout(layout, walls=walls)
+    s = state_from_centre((0.0, 0.0, 0.0), 0.0, P)
+    for step in range(400):
+        states, centres = integrate_with_centres(s, 1.0, 0.0, P.wheelbase, P.max_steer, 0.01, 5,
+                                                 True)
+        k = world.first_collision(centres)
+        if k >= 0:
+            return centres[k]
+        s = states[-1]
+    return None
+
+
+@pytest.mark.parametrize(
+    "layout,walls,front_at",
+    [
+        (_layout(circles=[(8.0, 0.0, 1.0)]), False, 7.0),
+        (_layout(polygons=[box_polygon(8.0, 0.0, 1.0, 1.0)]), False, 7.5),
+        (_layout(), True, 20.0),
+    ],
+    ids=["disc", "box", "wall"],
+)
+def test_collision_when_driving_into(layout, walls, front_at):
+    hit = _drive_until_contact(layout, walls)
+    assert hit is not None
+    front_edge = hit[0] + 0.5 * P.length
+    # contact is detected within one physics step (1 cm at 1 m/s) of touching
+    assert front_at <= front_edge < front_at + 0.011
+
+
+def test_no_collision_when_passing_beside_and_reset_swaps_obstacles():
+    world = World(P)
+    world.set_layout(_layout(circles=[(8.0, 1.5, 1.0)]), walls=False)
+    poses = np.array([[x, 0.0, 0.0] for x in np.linspace(0, 15, 300)])
+    assert world.first_collision(poses) == -1  # 0.4 half-width + 1.0 radius < 1.5
+    world.set_layout(_layout(circles=[(8.0, 1.3, 1.0)]), walls=False)
+    assert world.first_collision(poses) >= 0
+    world.set_layout(_layout(), walls=False)
+    assert world.first_collision(poses) == -1
+    assert len(world.space.shapes) == 1  # only the car remains
+
+
+def test_rotated_footprint():
+    world = World(P)
+    world.set_layout(_layout(circles=[(0.0, 0.68, 0.1)]), walls=False)
+    world.set_car_pose(0.0, 0.0, 0.0)
+    assert not world.in_collision()  # 0.4 + 0.1 < 0.68 across
+    world.set_car_pose(0.0, 0.0, math.pi / 2)
+    assert world.in_collision()  # 0.6 + 0.1 > 0.68 along
