@@ -30,8 +30,10 @@ def run(args: argparse.Namespace) -> int:
     wanted = [w for w in args.only.split(",") if w]
     rows: list[tuple[str, str, float, str]] = []
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"# carnav bench on {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cpus, load avg {load:.2f}, {time.strftime('%Y-%m-%d %H:%M')}")
+    print(
+        f"# carnav bench on {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cpus, load avg {load:.2f}, {time.strftime('%Y-%m-%d %H:%M')}"
+    )
     for name in BENCH_MODULES:
         if wanted and not any(w in name for w in wanted):
             continue

@@ -215,13 +215,17 @@ def run(args: argparse.Namespace) -> int:
 
 def print_table(results: list[EpisodeResult]) -> None:
     """Print one row per episode and a summary line."""
-    print(f"{'seed':>6} {'reached':>8} {'collision':>9} {'time[s]':>8} {'path[m]':>8} "
-          f"{'clear[m]':>9}")
+    print(
+        f"{'seed':>6} {'reached':>8} {'collision':>9} {'time[s]':>8} {'path[m]':>8} {'clear[m]':>9}"
+    )
     for r in results:
-        print(f"{r.seed:>6} {str(r.reached):>8} {str(r.collision):>9} {r.time:>8.2f} "
-              f"{r.path_length:>8.2f} {r.min_clearance:>9.3f}")
+        print(
+            f"{r.seed:>6} {str(r.reached):>8} {str(r.collision):>9} {r.time:>8.2f} "
+            f"{r.path_length:>8.2f} {r.min_clearance:>9.3f}"
+        )
     s = summarise(results)
     print(
         f"success {s['success_rate']:.1%}  collision {s['collision_rate']:.1%}  "
-        f"mean time to goal {s['mean_time_to_goal']:.2f} s  min clearance {s['min_clearance']:.3f} m"
+        f"mean time to goal {s['mean_time_to_goal']:.2f} s  "
+        f"min clearance {s['min_clearance']:.3f} m"
     )

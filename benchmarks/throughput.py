@@ -132,7 +132,13 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
 
     def physics():
         _, centres = integrate_with_centres(
-            base._vstate, 0.5, 0.0, veh.wheelbase, veh.max_steer, cfg.physics_dt, cfg.substeps,
+            base._vstate,
+            0.5,
+            0.0,
+            veh.wheelbase,
+            veh.max_steer,
+            cfg.physics_dt,
+            cfg.substeps,
             True,
         )
         base._world.first_collision(centres)
@@ -161,8 +167,12 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
     """Rows for ``carnav bench``."""
     steps = 3000 if quick else 20_000
     rows: list[tuple[str, float, str]] = []
-    rows.append(("CarNav-v0 steps/s, 181 beams, 1 process", env_steps_per_second(181, steps), "1/s"))
-    rows.append(("CarNav-v0 steps/s, 361 beams, 1 process", env_steps_per_second(361, steps), "1/s"))
+    rows.append(
+        ("CarNav-v0 steps/s, 181 beams, 1 process", env_steps_per_second(181, steps), "1/s")
+    )
+    rows.append(
+        ("CarNav-v0 steps/s, 361 beams, 1 process", env_steps_per_second(361, steps), "1/s")
+    )
     rows.append(
         ("AsyncVectorEnv 2 workers, 181 beams (total)", vector_steps_per_second(2, "async"), "1/s")
     )

@@ -216,6 +216,7 @@ class ImuConfig:
 
 Normalisation = Literal["seen", "scans", "logodds"]
 Placement = Literal["centred", "forward"]
+CountMode = Literal["scan", "beam"]
 
 
 @dataclass(frozen=True)
@@ -233,9 +234,10 @@ class GridConfig:
     placement: Placement = "centred"
     """Local window placement: ``centred`` on the vehicle or ``forward`` of it."""
     normalisation: Normalisation = "seen"
-    """Probability of occurrence: ``seen`` (hits/seen), ``scans`` (hits/K, paper-literal), ``logodds``."""
+    """Probability of occurrence: ``seen`` (hits/seen), ``scans`` (hits/K, paper-literal)
+    or ``logodds``."""
     threshold: float = 0.5
-    """Obstacle threshold τ on the probability of occurrence."""
+    """Obstacle threshold τ on the probability of occurrence (``seen`` and ``scans``)."""
     min_seen: int = 3
     """N_min: a cell seen fewer times than this has probability 0 (``seen`` normalisation)."""
     logodds_occ: float = 0.85
@@ -246,6 +248,11 @@ class GridConfig:
     """Log-odds are clipped to ±this."""
     crop_size: int = 64
     """Side of the egocentric observation crop [cells]."""
+    count_mode: CountMode = "scan"
+    """``scan``: a cell counts at most once per scan (ALGORITHMS §2.3); ``beam``: every
+    return and every beam crossing counts (the paper's per-return occurrence count)."""
+    logodds_threshold: float = 0.65
+    """Obstacle threshold on P under ``logodds`` (unknown cells there have P = 0.5)."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -282,6 +289,27 @@ class GridConfig:
             "crop_size",
             self.crop_size,
             "must be an integer >= 36 (SB3's minimum image size)",
+        )
+        _check(
+            self.count_mode in ("scan", "beam"),
+            o,
+            "count_mode",
+            self.count_mode,
+            "must be 'scan' or 'beam'",
+        )
+        _check(
+            not (self.count_mode == "beam" and self.normalisation == "scans"),
+            o,
+            "count_mode",
+            self.count_mode,
+            "'beam' counts can exceed the scan count K, so normalisation='scans' needs 'scan'",
+        )
+        _check(
+            isinstance(self.logodds_threshold, (int, float)) and 0.5 < self.logodds_threshold < 1,
+            o,
+            "logodds_threshold",
+            self.logodds_threshold,
+            "must be in (0.5, 1)",
         )
 
 
@@ -397,9 +425,7 @@ def from_dict(cls: type[T], data: dict[str, Any]) -> T:
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key not in fields:
-            raise ValueError(
-                f"unknown setting {key!r} for {cls.__name__}; known: {sorted(fields)}"
-            )
+            raise ValueError(f"unknown setting {key!r} for {cls.__name__}; known: {sorted(fields)}")
         default = fields[key].default_factory  # type: ignore[misc]
         if isinstance(value, dict) and default is not dataclasses.MISSING:
             sub = type(default())

@@ -150,7 +150,7 @@ class CarNavEnv(gym.Env):
             self.perception = perception_mod.PerceptionPipeline(cfg, spec)
         else:
             self.perception.reset(spec)
-        self._gnss_state = sensors.GnssState() if hasattr(sensors, "GnssState") else None
+        self._gnss_state: sensors.GnssState | None = None
 
         self._vstate = state_from_centre(layout.start, 0.0, cfg.vehicle)
         self._pose = np.asarray(layout.start, dtype=np.float64)

@@ -43,9 +43,7 @@ def world_to_body(pose: ArrayLike, points_world: ArrayLike) -> NDArray[np.float6
     return p @ rotation(theta)
 
 
-def rectangle_corners(
-    pose: ArrayLike, length: float, width: float
-) -> NDArray[np.float64]:
+def rectangle_corners(pose: ArrayLike, length: float, width: float) -> NDArray[np.float64]:
     """Corners (4, 2) of a length × width rectangle centred at pose, counter-clockwise."""
     hl, hw = 0.5 * length, 0.5 * width
     local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])

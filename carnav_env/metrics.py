@@ -30,8 +30,9 @@ def _segment_distance(p0, p1, q0, q1) -> float:
         t = 0.0 if ll == 0.0 else min(max(float((p - a) @ ab) / ll, 0.0), 1.0)
         return float(np.linalg.norm(p - (a + t * ab)))
 
-    return min(point_seg(p0, q0, q1), point_seg(p1, q0, q1), point_seg(q0, p0, p1),
-               point_seg(q1, p0, p1))
+    return min(
+        point_seg(p0, q0, q1), point_seg(p1, q0, q1), point_seg(q0, p0, p1), point_seg(q1, p0, p1)
+    )
 
 
 def _inside_convex(point, poly) -> bool:

@@ -72,3 +72,182 @@ def lidar_scan(
 
 
 # --- GNSS and IMU ---
+# GNSS and IMU (ALGORITHMS §1.1–1.3): pure functions of the true pose, the config,
+# an explicit sensor state and the rng. They report in the devices' conventions
+# (a geodetic fix; roll, pitch and NED yaw), so the perception code converts them
+# back exactly as on the vehicle (carnav_env.perception.estimate_pose).
+
+from dataclasses import dataclass  # noqa: E402
+from typing import NamedTuple  # noqa: E402
+
+from carnav_env.config import GnssConfig, ImuConfig  # noqa: E402
+from carnav_env.geodesy import TangentPlane  # noqa: E402
+from carnav_env.geometry import wrap_angle  # noqa: E402
+
+
+class GnssFix(NamedTuple):
+    """One GNSS receiver output: the antenna's geodetic position and its stamp.
+
+    A lost fix repeats the last measured position with ``valid=False`` and the
+    stamp of that measurement, so ``t − stamp`` (:meth:`age`) grows while the
+    fix is lost; a safety layer stops the vehicle on ``not valid`` or a large age.
+    """
+
+    lat_deg: float
+    """Geodetic latitude of the antenna [deg]."""
+    lon_deg: float
+    """Longitude of the antenna [deg]."""
+    h: float
+    """Ellipsoidal height of the antenna [m]."""
+    stamp: float
+    """Time at which this position was measured [s]."""
+    valid: bool
+    """False when the receiver lost the fix (the position is the held, last one)."""
+
+    def age(self, t: float) -> float:
+        """Seconds since the position was measured, at time ``t`` [s]."""
+        return t - self.stamp
+
+
+@dataclass(frozen=True)
+class GnssState:
+    """What the simulated receiver remembers between calls (passed in, returned).
+
+    Attributes:
+        last_fix: The last *measured* (valid) fix, or ``None`` before the first one.
+    """
+
+    last_fix: GnssFix | None = None
+
+
+@functools.lru_cache(maxsize=16)
+def tangent_plane(cfg: GnssConfig) -> TangentPlane:
+    """The (cached, immutable) ENU tangent plane at ``cfg``'s geodetic origin."""
+    return TangentPlane(cfg.origin_lat_deg, cfg.origin_lon_deg, cfg.origin_h)
+
+
+def antenna_position(pose: NDArray[np.float64], cfg: GnssConfig) -> tuple[float, float, float]:
+    """ENU position [m] of the antenna for the car-centre pose (x, y, θ) on flat ground.
+
+    The ground plane lies ``cfg.antenna_h`` below the origin height, so the
+    antenna itself is at up = 0.
+    """
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    c, s = math.cos(th), math.sin(th)
+    return x + c * cfg.antenna_x - s * cfg.antenna_y, y + s * cfg.antenna_x + c * cfg.antenna_y, 0.0
+
+
+def gnss_fix(
+    pose: NDArray[np.float64],
+    cfg: GnssConfig,
+    state: GnssState | None,
+    t: float,
+    rng: np.random.Generator | None = None,
+) -> tuple[GnssFix, GnssState]:
+    """Simulate the GNSS receiver at time ``t``: latitude, longitude, height of the antenna.
+
+    A new measurement is taken when none exists yet, when ``cfg.rate_hz`` is 0,
+    or when ``1 / rate_hz`` has passed since the last one; otherwise the last fix
+    is returned unchanged (still valid, its stamp shows its age). A due
+    measurement is lost with probability ``cfg.fix_loss_prob``: the last fix is
+    then returned with ``valid=False``. The first measurement of a run is never
+    lost (the receiver is assumed to have a fix when the episode starts).
+    Horizontal noise is Gaussian, ``cfg.noise_std`` per axis, in the ENU plane.
+
+    Args:
+        pose: True car-centre pose (x [m], y [m], θ [rad]), world ENU-planar.
+        cfg: Receiver configuration (origin, antenna lever arm, noise, rate, loss).
+        state: Receiver state from the previous call, or ``None`` at the start.
+        t: Current time [s]; must not go backwards.
+        rng: Random generator; required when noise or fix loss is configured.
+
+    Returns:
+        ``(fix, new_state)``.
+
+    Raises:
+        ValueError: non-finite pose or time, time going backwards, a missing rng,
+            or an antenna more than 50 km from the origin.
+    """
+    if not math.isfinite(t):
+        raise ValueError(f"gnss_fix: t={t!r} must be finite")
+    if state is None:
+        state = GnssState()
+    if (cfg.noise_std > 0.0 or cfg.fix_loss_prob > 0.0) and rng is None:
+        raise ValueError("gnss_fix: an rng is required when noise or fix loss is configured")
+    last = state.last_fix
+    if last is not None:
+        if t < last.stamp:
+            raise ValueError(f"gnss_fix: t={t!r} is before the last fix stamp={last.stamp!r}")
+        if cfg.rate_hz > 0.0 and t - last.stamp < 1.0 / cfg.rate_hz - 1e-9:
+            return last, state
+        if cfg.fix_loss_prob > 0.0 and rng.random() < cfg.fix_loss_prob:  # type: ignore[union-attr]
+            return last._replace(valid=False), state
+    e, n, u = antenna_position(pose, cfg)
+    if not (math.isfinite(e) and math.isfinite(n) and math.isfinite(float(pose[2]))):
+        raise ValueError(f"gnss_fix: pose={pose!r} must be finite")
+    if cfg.noise_std > 0.0:
+        de, dn = rng.normal(0.0, cfg.noise_std, 2)  # type: ignore[union-attr]
+        e += float(de)
+        n += float(dn)
+    lat, lon, h = tangent_plane(cfg).from_enu(e, n, u)
+    fix = GnssFix(lat, lon, h, float(t), True)
+    return fix, GnssState(fix)
+
+
+class Attitude(NamedTuple):
+    """IMU Euler angles in the IMU's own convention (ZYX, body FRD → NED), radians."""
+
+    roll: float
+    """Roll φ_r about the body x (forward) axis [rad]."""
+    pitch: float
+    """Pitch θ_p about the body y (right) axis [rad]."""
+    yaw: float
+    """Yaw ψ from true north towards east (clockwise seen from above), in [-π, π) [rad]."""
+
+
+def heading_to_yaw(heading: float) -> float:
+    """ENU-planar heading θ (CCW from east) → NED yaw ψ = wrap(π/2 − θ) (ALGORITHMS §1.3)."""
+    return wrap_angle(0.5 * math.pi - heading)
+
+
+def yaw_to_heading(yaw: float) -> float:
+    """NED yaw ψ (clockwise from north) → ENU-planar heading θ = wrap(π/2 − ψ) (§1.3)."""
+    return wrap_angle(0.5 * math.pi - yaw)
+
+
+def imu_attitude(
+    pose: NDArray[np.float64],
+    cfg: ImuConfig,
+    rng: np.random.Generator | None = None,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+) -> Attitude:
+    """Simulate the IMU: roll, pitch and NED yaw with constant bias and white noise.
+
+    Args:
+        pose: True car-centre pose (x, y, θ); only θ is used.
+        cfg: IMU configuration (noise, yaw bias, roll/pitch bias).
+        rng: Random generator; required when ``cfg.noise_std > 0``.
+        roll: True roll [rad] (0 in the flat simulated world).
+        pitch: True pitch [rad] (0 in the flat simulated world).
+
+    Returns:
+        The reported :class:`Attitude`; yaw wrapped to [-π, π).
+
+    Raises:
+        ValueError: a non-finite heading, roll or pitch, or a missing rng.
+    """
+    th = float(pose[2])
+    if not (math.isfinite(th) and math.isfinite(roll) and math.isfinite(pitch)):
+        raise ValueError(f"imu_attitude: heading={th!r}, roll={roll!r}, pitch={pitch!r}")
+    r = roll + cfg.roll_pitch_bias
+    p = pitch + cfg.roll_pitch_bias
+    y = 0.5 * math.pi - th + cfg.yaw_bias
+    if cfg.noise_std > 0.0:
+        if rng is None:
+            raise ValueError("imu_attitude: an rng is required when noise is configured")
+        nr, np_, ny = rng.normal(0.0, cfg.noise_std, 3)
+        r += float(nr)
+        p += float(np_)
+        y += float(ny)
+    return Attitude(r, p, wrap_angle(y))

@@ -123,9 +123,7 @@ def state_from_centre(
 
 
 @numba.njit(cache=True)
-def integrate_with_centres(
-    state, u1, steer_rate, wheelbase, max_steer, dt, n_steps, use_rk4
-):
+def integrate_with_centres(state, u1, steer_rate, wheelbase, max_steer, dt, n_steps, use_rk4):
     """:func:`integrate`, also returning the ``(n_steps, 3)`` car-centre poses [x, y, θ]."""
     states = integrate(state, u1, steer_rate, wheelbase, max_steer, dt, n_steps, use_rk4)
     centres = np.empty((n_steps, 3))

@@ -78,7 +78,9 @@ class World:
                 return k
         return -1
 
-    def distance_to_obstacles(self, point: tuple[float, float], max_distance: float = 100.0) -> float:
+    def distance_to_obstacles(
+        self, point: tuple[float, float], max_distance: float = 100.0
+    ) -> float:
         """Distance from a point to the nearest obstacle surface (negative inside), capped."""
         hit = self.space.point_query_nearest(point, max_distance, _RAY_FILTER)
         return max_distance if hit is None else float(hit.distance)

@@ -46,6 +46,6 @@ def test_from_dict_nested_and_unknown_key(tmp_path):
     with pytest.raises(ValueError, match="n_beam"):
         from_dict(CarNavConfig, {"lidar": {"n_beam": 361}})
     p = tmp_path / "c.toml"
-    p.write_text('goal_tolerance = 0.3\n[vehicle]\nmax_speed = 1.5\n')
+    p.write_text("goal_tolerance = 0.3\n[vehicle]\nmax_speed = 1.5\n")
     c = load_toml(CarNavConfig, p)
     assert c.goal_tolerance == 0.3 and c.vehicle.max_speed == 1.5

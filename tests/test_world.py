@@ -14,17 +14,23 @@ P = VehicleParams()
 
 
 def _layout(circles=(), polygons=()):
-    return Layout(np.array(circles, float).reshape(-1, 3), tuple(polygons), (0, 0, 0), (50, 0),
-                  (-10.0, -10.0, 20.0, 10.0))
+    return Layout(
+        np.array(circles, float).reshape(-1, 3),
+        tuple(polygons),
+        (0, 0, 0),
+        (50, 0),
+        (-10.0, -10.0, 20.0, 10.0),
+    )
 
 
 def _drive_until_contact(layout, walls=False):
     world = World(P)
     world.set_layout(layout, walls=walls)
     s = state_from_centre((0.0, 0.0, 0.0), 0.0, P)
-    for step in range(400):
-        states, centres = integrate_with_centres(s, 1.0, 0.0, P.wheelbase, P.max_steer, 0.01, 5,
-                                                 True)
+    for _ in range(400):
+        states, centres = integrate_with_centres(
+            s, 1.0, 0.0, P.wheelbase, P.max_steer, 0.01, 5, True
+        )
         k = world.first_collision(centres)
         if k >= 0:
             return centres[k]
