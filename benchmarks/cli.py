@@ -16,11 +16,14 @@ from collections.abc import Sequence
 SUBCOMMAND_MODULES: list[str] = [
     "benchmarks.rollout",
     "benchmarks.bench",
+    "benchmarks.train",
+    "benchmarks.detection",
 ]
 """Modules that each add one subcommand."""
 
 BENCH_MODULES: list[str] = [
     "benchmarks.throughput",
+    "benchmarks.perception_bench",
 ]
 """Modules whose ``bench(quick)`` rows ``carnav bench`` prints."""
 

@@ -81,7 +81,8 @@ class CarNavEnv(gym.Env):
     ## Info
     ``pose`` [x, y, θ] true car centre, ``estimated_pose`` (GNSS + IMU),
     ``steer`` [rad], ``speed`` [m/s], ``collision``, ``goal_reached``,
-    ``distance_to_goal`` [m], ``sim_time`` [s], ``reward_terms``.
+    ``distance_to_goal`` [m], ``target`` (its position now, for moving targets),
+    ``sim_time`` [s], ``reward_terms``.
 
     ## Version History
     * v0: initial release.
@@ -142,8 +143,10 @@ class CarNavEnv(gym.Env):
         self.layout = layout
         self._walls = layout.walls
         self._world.set_layout(layout, walls=self._walls)
-        self._geometry = layout.geometry(walls=self._walls)
-        self._target = np.asarray(layout.target, dtype=np.float64)
+        self._static_geometry = layout.geometry(walls=self._walls)
+        self._geometry = layout.geometry_at(0.0, self._static_geometry)
+        self._dynamic = layout.is_dynamic
+        self._target = layout.target_at(0.0)
 
         spec = perception_mod.GridSpec.covering(layout.bounds, cfg.grid)
         if self.perception is None:
@@ -189,7 +192,11 @@ class CarNavEnv(gym.Env):
             cfg.substeps,
             self._use_rk4,
         )
-        k = self._world.first_collision(centres)
+        if self._dynamic:
+            times = self._sim_time + cfg.physics_dt * np.arange(1, cfg.substeps + 1)
+            k = self._world.first_collision(centres, self.layout.mover_centres(times))
+        else:
+            k = self._world.first_collision(centres)
         if k >= 0:
             self._collision = True
         else:
@@ -201,6 +208,9 @@ class CarNavEnv(gym.Env):
         self._steer = wrap_angle(float(self._vstate[3] - self._vstate[2]))
 
         prev_distance = self._distance
+        if self._dynamic:
+            self._target = self.layout.target_at(self._sim_time)
+            self._geometry = self.layout.geometry_at(self._sim_time, self._static_geometry)
         self._distance = float(math.dist(self._pose[:2], self._target))
         self._goal = self._distance <= cfg.goal_tolerance and not self._collision
 
@@ -234,6 +244,7 @@ class CarNavEnv(gym.Env):
             self.last_scan_points,
             self.config,
             walls=self._walls,
+            t=self._sim_time,
         )
 
     # ---------------------------------------------------------------- internals
@@ -253,8 +264,18 @@ class CarNavEnv(gym.Env):
         c, s = math.cos(eth), math.sin(eth)
         goal_body = (c * dx + s * dy, -s * dx + c * dy)
         yaw_rate = self._speed / cfg.vehicle.wheelbase * math.sin(self._steer)
+        goal_velocity = (0.0, 0.0)
+        if self._dynamic:
+            vx, vy = self.layout.target_velocity_at(self._sim_time)
+            goal_velocity = (c * vx + s * vy, -s * vx + c * vy)
         state = make_state(
-            goal_body, self._speed, self._steer, yaw_rate, self._state_low, self._state_high
+            goal_body,
+            self._speed,
+            self._steer,
+            yaw_rate,
+            self._state_low,
+            self._state_high,
+            goal_velocity,
         )
         return {"scan": ranges, "grid": result.crop, "state": state}
 
@@ -267,6 +288,7 @@ class CarNavEnv(gym.Env):
             "collision": self._collision,
             "goal_reached": self._goal,
             "distance_to_goal": self._distance,
+            "target": np.array(self._target, dtype=np.float64),
             "sim_time": self._sim_time,
             "reward_terms": terms,
         }

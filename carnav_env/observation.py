@@ -34,6 +34,8 @@ STATE_FIELDS: tuple[str, ...] = (
     "speed",  # front-axle speed u1 applied during the last decision [m/s]
     "steer",  # steering angle φ (wheels left > 0), from the steering encoder [rad]
     "yaw_rate",  # heading rate θ̇ = (u1/ℓ) sin φ [rad/s]
+    "goal_vx",  # target velocity over ground along the body x axis [m/s] (0: fixed target)
+    "goal_vy",  # target velocity over ground along the body y axis [m/s]
 )
 """Names of the ``state`` observation entries, in order."""
 
@@ -42,6 +44,9 @@ STATE_INDEX: dict[str, int] = {name: i for i, name in enumerate(STATE_FIELDS)}
 
 MAX_GOAL_DISTANCE = 1000.0
 """Goal coordinates and distance are clipped to this [m]."""
+
+MAX_GOAL_SPEED = 10.0
+"""Target velocity components are clipped to this [m/s]."""
 
 
 def state_bounds(config: CarNavConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -58,6 +63,8 @@ def state_bounds(config: CarNavConfig) -> tuple[np.ndarray, np.ndarray]:
             v.max_speed,
             v.max_steer,
             yaw_rate_max,
+            MAX_GOAL_SPEED,
+            MAX_GOAL_SPEED,
         ],
         dtype=np.float32,
     )
@@ -88,14 +95,26 @@ def make_state(
     yaw_rate: float,
     low: np.ndarray,
     high: np.ndarray,
+    goal_velocity_body: tuple[float, float] = (0.0, 0.0),
 ) -> np.ndarray:
-    """Build a fresh, clipped ``state`` vector (float32)."""
+    """Build a fresh, clipped ``state`` vector (float32) in :data:`STATE_FIELDS` order.
+
+    Args:
+        goal_body: Target position in the body frame of the estimated pose [m].
+        speed: Front-axle speed u1 of the last decision [m/s].
+        steer: Steering angle φ [rad].
+        yaw_rate: Heading rate [rad/s].
+        low: Lower bounds (from :func:`state_bounds`).
+        high: Upper bounds.
+        goal_velocity_body: Target velocity over ground in the body frame [m/s].
+    """
     gx, gy = goal_body
     d = math.hypot(gx, gy)
     if d > 0.0:
         s, c = gy / d, gx / d
     else:
         s, c = 0.0, 1.0
-    out = np.array([gx, gy, d, s, c, speed, steer, yaw_rate], dtype=np.float32)
+    vx, vy = goal_velocity_body
+    out = np.array([gx, gy, d, s, c, speed, steer, yaw_rate, vx, vy], dtype=np.float32)
     np.clip(out, low, high, out=out)
     return out

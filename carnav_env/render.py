@@ -18,6 +18,7 @@ _WHEEL = (20, 20, 20)
 _BEAM = (240, 120, 120)
 _HIT = (210, 30, 30)
 _TARGET = (30, 170, 60)
+_MOVER = (200, 140, 40)
 
 
 def render_top_down(
@@ -28,6 +29,7 @@ def render_top_down(
     config: CarNavConfig,
     walls: bool,
     size: int = 480,
+    t: float = 0.0,
 ) -> NDArray[np.uint8]:
     """Draw obstacles, target, lidar beams to their hits and the car footprint.
 
@@ -51,12 +53,18 @@ def render_top_down(
         draw.ellipse([u - rr, v - rr, u + rr, v + rr], fill=_OBST)
     for poly in layout.polygons:
         draw.polygon(px(poly), fill=_OBST)
+    for mover, centre in zip(layout.movers, layout.mover_centres(t), strict=True):
+        if mover.is_disc:
+            (u, v), rr = px([centre])[0], mover.radius * scale
+            draw.ellipse([u - rr, v - rr, u + rr, v + rr], fill=_MOVER)
+        else:
+            draw.polygon(px(mover.polygon_at(centre)), fill=_MOVER)
     origin = px([scanner_origin(pose, config.lidar)])[0]
     for hit in px(scan_points):
         draw.line([origin, hit], fill=_BEAM, width=1)
     for u, v in px(scan_points):
         draw.ellipse([u - 1.5, v - 1.5, u + 1.5, v + 1.5], fill=_HIT)
-    tu, tv = px([layout.target])[0]
+    tu, tv = px([layout.target_at(t)])[0]
     tr = max(config.goal_tolerance * scale, 3.0)
     draw.ellipse([tu - tr, tv - tr, tu + tr, tv + tr], outline=_TARGET, width=2)
     veh = config.vehicle

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
+from carnav_env.motion import LinearMotion, Motion, PathMotion, random_walk
 from carnav_env.raycast import WorldGeometry
 
 
@@ -30,6 +31,40 @@ def _polygon_edges(poly: NDArray) -> NDArray:
 
 
 @dataclass(frozen=True, eq=False)
+class Mover:
+    """A moving obstacle: a disc (``radius``) or an axis-aligned-at-rest box (``size``).
+
+    Its centre follows ``motion``; a box keeps the fixed orientation ``angle``.
+    """
+
+    motion: Motion
+    radius: float = 0.0
+    """Disc radius [m]; 0 for a box."""
+    size: tuple[float, float] = (0.0, 0.0)
+    """Box size (sx, sy) [m]; zeros for a disc."""
+    angle: float = 0.0
+    """Box orientation [rad]."""
+
+    def __post_init__(self) -> None:
+        is_disc = self.radius > 0
+        is_box = self.size[0] > 0 and self.size[1] > 0
+        if is_disc == is_box:
+            raise ValueError(
+                f"Mover: give either radius > 0 (disc) or size > 0 (box), got "
+                f"radius={self.radius!r}, size={self.size!r}"
+            )
+
+    @property
+    def is_disc(self) -> bool:
+        """Whether this mover is a disc."""
+        return self.radius > 0
+
+    def polygon_at(self, centre: NDArray) -> NDArray:
+        """Box vertices (4, 2) for a centre position."""
+        return box_polygon(float(centre[0]), float(centre[1]), *self.size, self.angle)
+
+
+@dataclass(frozen=True, eq=False)
 class Layout:
     """One episode's world: obstacles, start pose and target.
 
@@ -40,6 +75,9 @@ class Layout:
         target: Target position (x, y) [m].
         bounds: Arena (x_min, y_min, x_max, y_max) [m]; walls stand here when enabled.
         walls: Whether this scenario puts boundary walls on the arena by default.
+        movers: Moving obstacles (issue: dynamic worlds); their position at the
+            episode's simulated time t comes from their motion.
+        target_motion: Motion of the target, or ``None`` for a fixed ``target``.
     """
 
     circles: NDArray[np.float64]
@@ -48,6 +86,8 @@ class Layout:
     target: tuple[float, float]
     bounds: tuple[float, float, float, float]
     walls: bool = False
+    movers: tuple[Mover, ...] = ()
+    target_motion: Motion | None = None
 
     def __post_init__(self) -> None:
         circles = np.asarray(self.circles, dtype=np.float64).reshape(-1, 3)
@@ -77,6 +117,44 @@ class Layout:
             segs.append(self.wall_segments())
         segments = np.vstack(segs) if segs else np.zeros((0, 4))
         return WorldGeometry(self.circles, segments)
+
+    @property
+    def is_dynamic(self) -> bool:
+        """Whether anything moves (obstacles or the target)."""
+        return bool(self.movers) or self.target_motion is not None
+
+    def target_at(self, t: float) -> NDArray[np.float64]:
+        """Target position at time t [m]."""
+        if self.target_motion is None:
+            return np.asarray(self.target, dtype=np.float64)
+        return self.target_motion.position(t)
+
+    def target_velocity_at(self, t: float) -> NDArray[np.float64]:
+        """Target velocity at time t [m/s]."""
+        if self.target_motion is None:
+            return np.zeros(2)
+        return self.target_motion.velocity(t)
+
+    def mover_centres(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Centres of all movers at time(s) t: ``(..., n_movers, 2)`` [m]."""
+        t = np.asarray(t, dtype=np.float64)
+        if not self.movers:
+            return np.zeros(t.shape + (0, 2))
+        return np.stack([m.motion.position(t) for m in self.movers], axis=-2)
+
+    def geometry_at(self, t: float, static: WorldGeometry) -> WorldGeometry:
+        """``static`` geometry plus the movers at time t (for the lidar)."""
+        if not self.movers:
+            return static
+        centres = self.mover_centres(t)
+        circles = [static.circles]
+        segs = [static.segments]
+        for m, c in zip(self.movers, centres, strict=True):
+            if m.is_disc:
+                circles.append(np.array([[c[0], c[1], m.radius]]))
+            else:
+                segs.append(_polygon_edges(m.polygon_at(c)))
+        return WorldGeometry(np.vstack(circles), np.vstack(segs))
 
 
 class Scenario(Protocol):
@@ -271,12 +349,141 @@ class RandomScenario:
         )
 
 
+@dataclass(frozen=True)
+class CrossingScenario:
+    """A car-sized box crosses the straight start–target route at constant speed.
+
+    The crosser is timed to reach the route when a car driving straight at
+    ``ego_speed`` would, give or take ``timing_jitter`` seconds, so a planner
+    that ignores obstacle velocities is on a collision course.
+    """
+
+    route_length: float = 30.0
+    """Start (0, 0) → target (route_length, 0) [m]."""
+    crossing_x: tuple[float, float] = (10.0, 20.0)
+    """Range of the x where the crosser meets the route [m]."""
+    speed: tuple[float, float] = (0.6, 1.2)
+    """Range of the crosser's speed [m/s]."""
+    ego_speed: float = 2.0
+    """Speed assumed for the timing [m/s]."""
+    timing_jitter: float = 1.0
+    """Uniform jitter of the meeting time [s]."""
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """Draw the crossing point, speed, side and timing."""
+        xc = rng.uniform(*self.crossing_x)
+        v = rng.uniform(*self.speed)
+        side = 1.0 if rng.random() < 0.5 else -1.0  # +1: comes from the right (south)
+        t_meet = xc / self.ego_speed + rng.uniform(-self.timing_jitter, self.timing_jitter)
+        origin = (xc, -side * v * t_meet)
+        crosser = Mover(LinearMotion(origin, (0.0, side * v)), size=(1.2, 0.8), angle=math.pi / 2)
+        L = self.route_length
+        return Layout(
+            circles=np.zeros((0, 3)),
+            polygons=(),
+            start=(0.0, 0.0, 0.0),
+            target=(L, 0.0),
+            bounds=(-5.0, -L / 2 - 5.0, L + 5.0, L / 2 + 5.0),
+            movers=(crosser,),
+        )
+
+
+@dataclass(frozen=True)
+class MovingTargetScenario:
+    """An empty field with a target moving at constant speed (straight or patrolling)."""
+
+    target_speed: float = 0.5
+    """Target speed [m/s]."""
+    start_distance: tuple[float, float] = (8.0, 15.0)
+    """Range of the initial start–target distance [m]."""
+    path: Literal["straight", "patrol"] = "straight"
+    """``straight``: constant velocity; ``patrol``: back and forth along a random segment."""
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """Draw the target's initial position and direction of motion."""
+        d = rng.uniform(*self.start_distance)
+        b = rng.uniform(-math.pi / 3, math.pi / 3)
+        p0 = (d * math.cos(b), d * math.sin(b))
+        a = rng.uniform(-math.pi, math.pi)
+        direction = np.array([math.cos(a), math.sin(a)])
+        if self.path == "straight":
+            motion: Motion = LinearMotion(p0, tuple(self.target_speed * direction))
+        else:
+            p1 = np.asarray(p0) + rng.uniform(6.0, 12.0) * direction
+            motion = PathMotion(np.array([p0, p1]), self.target_speed, "bounce")
+        m = 40.0
+        return Layout(
+            np.zeros((0, 3)), (), (0.0, 0.0, 0.0), p0, (-m, -m, m, m), target_motion=motion
+        )
+
+
+@dataclass(frozen=True)
+class DynamicScenario:
+    """The ``random`` field plus moving obstacles; ``difficulty`` scales both.
+
+    Movers follow constant velocities, waypoint patrols or bounded random walks,
+    never starting within ``clearance`` of the start pose or the target.
+    """
+
+    difficulty: float = 0.5
+    """Difficulty knob in [0, 1]."""
+    max_movers: int = 6
+    """Number of movers at difficulty 1 (at least 1 at difficulty 0)."""
+    max_speed: float = 1.2
+    """Largest mover speed [m/s]."""
+    clearance: float = 4.0
+    """Minimum initial distance of a mover from the start and the target [m]."""
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """Draw the static field, then the movers."""
+        base = RandomScenario(difficulty=self.difficulty).sample(rng)
+        n = max(1, round(self.difficulty * self.max_movers))
+        x0, y0, x1, y1 = base.bounds
+        start = np.asarray(base.start[:2])
+        target = np.asarray(base.target)
+        movers: list[Mover] = []
+        for _ in range(50 * n):
+            if len(movers) >= n:
+                break
+            p = np.array([rng.uniform(x0 + 2, x1 - 2), rng.uniform(y0 + 2, y1 - 2)])
+            if min(np.linalg.norm(p - start), np.linalg.norm(p - target)) < self.clearance:
+                continue
+            kind = rng.integers(3)
+            speed = float(rng.uniform(0.3, 1.0) * self.max_speed)
+            if kind == 0:
+                a = rng.uniform(-math.pi, math.pi)
+                w = p + rng.uniform(6.0, 15.0) * np.array([math.cos(a), math.sin(a)])
+                motion: Motion = PathMotion(np.array([p, w]), speed, "bounce")
+            elif kind == 1:
+                pts = p + rng.uniform(-6.0, 6.0, (3, 2))
+                motion = PathMotion(np.vstack([p, pts]), speed, "loop")
+            else:
+                motion = random_walk(rng, p, self.max_speed, (x0 + 1, y0 + 1, x1 - 1, y1 - 1))
+            if rng.random() < 0.5:
+                movers.append(Mover(motion, radius=float(rng.uniform(0.4, 0.8))))
+            else:
+                size = (float(rng.uniform(0.6, 1.4)), float(rng.uniform(0.6, 1.0)))
+                movers.append(Mover(motion, size=size, angle=float(rng.uniform(0, math.pi))))
+        return Layout(
+            base.circles,
+            base.polygons,
+            base.start,
+            base.target,
+            base.bounds,
+            base.walls,
+            movers=tuple(movers),
+        )
+
+
 SCENARIOS: dict[str, type] = {
     "paper": PaperScenario,
     "paper-detection": PaperDetectionScenario,
     "experiment-box": ExperimentBoxScenario,
     "random": RandomScenario,
     "empty": EmptyScenario,
+    "crossing": CrossingScenario,
+    "moving-target": MovingTargetScenario,
+    "dynamic": DynamicScenario,
 }
 """Scenario classes by name."""
 
@@ -307,4 +514,8 @@ __all__ = [
     "ExperimentBoxScenario",
     "EmptyScenario",
     "RandomScenario",
+    "Mover",
+    "CrossingScenario",
+    "MovingTargetScenario",
+    "DynamicScenario",
 ]

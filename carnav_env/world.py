@@ -35,6 +35,7 @@ class World:
         self.car_shape.filter = pymunk.ShapeFilter(categories=CAR_CATEGORY)
         self.space.add(self.car_body, self.car_shape)
         self._obstacles: list[pymunk.Shape] = []
+        self._mover_bodies: list[pymunk.Body] = []
 
     def set_layout(self, layout: Layout, walls: bool) -> None:
         """Replace the obstacle shapes with those of ``layout`` (walls on its bounds if asked)."""
@@ -49,10 +50,29 @@ class World:
         if walls:
             for x0, y0, x1, y1 in layout.wall_segments():
                 shapes.append(pymunk.Segment(static, (x0, y0), (x1, y1), 0.0))
+        bodies: list[pymunk.Body] = []
+        for m in layout.movers:
+            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            if m.is_disc:
+                shape = pymunk.Circle(body, float(m.radius))
+            else:
+                shape = pymunk.Poly.create_box(body, tuple(map(float, m.size)))
+                body.angle = float(m.angle)
+            bodies.append(body)
+            shapes.append(shape)
         for s in shapes:
             s.filter = pymunk.ShapeFilter(categories=OBSTACLE_CATEGORY)
-        self.space.add(*shapes)
-        self._obstacles = shapes
+        self.space.add(*bodies, *shapes)
+        self._obstacles = [*bodies, *shapes]
+        self._mover_bodies = bodies
+        if bodies:
+            self.set_movers(layout.mover_centres(0.0))
+
+    def set_movers(self, centres: NDArray[np.float64]) -> None:
+        """Place the moving obstacles' centres, ``(n_movers, 2)`` [m]."""
+        for body, c in zip(self._mover_bodies, centres, strict=True):
+            body.position = (float(c[0]), float(c[1]))
+            self.space.reindex_shapes_for_body(body)
 
     def set_car_pose(self, x: float, y: float, heading: float) -> None:
         """Move the car's body (its centre) to (x, y) with heading [rad]."""
@@ -63,15 +83,22 @@ class World:
         """Whether the car footprint at its current pose overlaps any obstacle."""
         return bool(self.space.shape_query(self.car_shape))
 
-    def first_collision(self, centre_poses: NDArray[np.float64]) -> int:
+    def first_collision(
+        self, centre_poses: NDArray[np.float64], mover_centres: NDArray[np.float64] | None = None
+    ) -> int:
         """Index of the first of ``(K, 3)`` car-centre poses in collision, or −1.
 
-        The car is left at the colliding pose, or at the last pose if none collides.
+        ``mover_centres`` ``(K, n_movers, 2)`` places the moving obstacles at each of
+        the K instants. The car (and movers) are left at the colliding instant, or
+        at the last one if none collides.
         """
         body = self.car_body
         query = self.space.shape_query
         shape = self.car_shape
+        movers = mover_centres is not None and len(self._mover_bodies) > 0
         for k in range(centre_poses.shape[0]):
+            if movers:
+                self.set_movers(mover_centres[k])
             body.position = (centre_poses[k, 0], centre_poses[k, 1])
             body.angle = centre_poses[k, 2]
             if query(shape):
