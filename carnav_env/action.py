@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from gymnasium import spaces
 
@@ -23,13 +25,17 @@ def decode_action(action: object, vehicle: VehicleParams) -> tuple[float, float]
     Raises:
         ValueError: if the action is not two numbers or holds NaN or ±inf.
     """
-    a = np.asarray(action, dtype=np.float64)
-    if a.shape != (2,):
-        raise ValueError(f"action must have shape (2,), got shape {a.shape}: {action!r}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"action contains NaN or infinite values: {a.tolist()}")
-    s = min(max(float(a[0]), -1.0), 1.0)
-    r = min(max(float(a[1]), -1.0), 1.0)
+    if isinstance(action, np.ndarray) and action.shape == (2,):
+        a0, a1 = float(action[0]), float(action[1])
+    else:
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got shape {a.shape}: {action!r}")
+        a0, a1 = float(a[0]), float(a[1])
+    if not (math.isfinite(a0) and math.isfinite(a1)):
+        raise ValueError(f"action contains NaN or infinite values: {[a0, a1]}")
+    s = min(max(a0, -1.0), 1.0)
+    r = min(max(a1, -1.0), 1.0)
     return s * vehicle.max_speed, r * vehicle.max_steer_rate
 
 

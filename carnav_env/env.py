@@ -196,7 +196,7 @@ class CarNavEnv(gym.Env):
             times = self._sim_time + cfg.physics_dt * np.arange(1, cfg.substeps + 1)
             k = self._world.first_collision(centres, self.layout.mover_centres(times))
         else:
-            k = self._world.first_collision(centres)
+            k = self._world.first_collision(centres, sweep=abs(u1) * cfg.dt)
         if k >= 0:
             self._collision = True
         else:

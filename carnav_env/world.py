@@ -36,6 +36,7 @@ class World:
         self.space.add(self.car_body, self.car_shape)
         self._obstacles: list[pymunk.Shape] = []
         self._mover_bodies: list[pymunk.Body] = []
+        self._reach = math.hypot(0.5 * vehicle.length, 0.5 * vehicle.width)
 
     def set_layout(self, layout: Layout, walls: bool) -> None:
         """Replace the obstacle shapes with those of ``layout`` (walls on its bounds if asked)."""
@@ -84,18 +85,34 @@ class World:
         return bool(self.space.shape_query(self.car_shape))
 
     def first_collision(
-        self, centre_poses: NDArray[np.float64], mover_centres: NDArray[np.float64] | None = None
+        self,
+        centre_poses: NDArray[np.float64],
+        mover_centres: NDArray[np.float64] | None = None,
+        sweep: float | None = None,
     ) -> int:
         """Index of the first of ``(K, 3)`` car-centre poses in collision, or −1.
 
         ``mover_centres`` ``(K, n_movers, 2)`` places the moving obstacles at each of
-        the K instants. The car (and movers) are left at the colliding instant, or
-        at the last one if none collides.
+        the K instants. ``sweep`` is an upper bound on how far the centre moves from
+        its first pose (e.g. |u1|·T); it is computed when not given. The car (and
+        movers) are left at the colliding instant, or at the last one if none collides.
         """
         body = self.car_body
         query = self.space.shape_query
         shape = self.car_shape
         movers = mover_centres is not None and len(self._mover_bodies) > 0
+        if not movers:
+            # Broad phase: nothing within the footprint's reach of the swept poses.
+            x0, y0 = centre_poses[0, 0], centre_poses[0, 1]
+            if sweep is None:
+                d = centre_poses[:, :2] - centre_poses[0, :2]
+                sweep = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
+            reach = self._reach + sweep + 1e-6
+            if self.space.point_query_nearest((x0, y0), reach, _RAY_FILTER) is None:
+                last = centre_poses[-1]
+                body.position = (last[0], last[1])
+                body.angle = last[2]
+                return -1
         for k in range(centre_poses.shape[0]):
             if movers:
                 self.set_movers(mover_centres[k])

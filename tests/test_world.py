@@ -74,3 +74,28 @@ def test_rotated_footprint():
     assert not world.in_collision()  # 0.4 + 0.1 < 0.68 across
     world.set_car_pose(0.0, 0.0, math.pi / 2)
     assert world.in_collision()  # 0.6 + 0.1 > 0.68 along
+
+
+def test_broad_phase_agrees_with_checking_every_pose():
+    from carnav_env.scenarios import make_scenario
+
+    rng = np.random.default_rng(0)
+    world = World(P)
+    layout = make_scenario("random", difficulty=1.0).sample(rng)
+    world.set_layout(layout, walls=True)
+    x0, y0, x1, y1 = layout.bounds
+    disagreements = hits = 0
+    for _ in range(3000):
+        p0 = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-3, 3)])
+        step = rng.uniform(-0.02, 0.02, (5, 3)).cumsum(axis=0)
+        poses = p0 + step
+        brute = -1
+        for k, p in enumerate(poses):
+            world.set_car_pose(*p)
+            if world.in_collision():
+                brute = k
+                break
+        fast = world.first_collision(poses, sweep=float(np.abs(step[:, :2]).sum()))
+        disagreements += fast != brute
+        hits += brute >= 0
+    assert disagreements == 0 and hits > 50
