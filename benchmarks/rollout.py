@@ -43,6 +43,7 @@ def run_episode(
     seed: int,
     deterministic: bool = True,
     on_step: Any = None,
+    clearance: Any = min_clearance,
 ) -> EpisodeResult:
     """Run one episode of ``policy`` (SB3 ``predict`` interface) on ``env``.
 
@@ -52,6 +53,8 @@ def run_episode(
         seed: Seed of the reset.
         deterministic: Passed to ``predict``.
         on_step: Optional callback ``(obs, action, info)`` after each step.
+        clearance: ``(pose, layout, vehicle, walls) -> float`` used for the minimum
+            clearance (default :func:`carnav_env.metrics.min_clearance`).
     """
     import time as _time
 
@@ -61,7 +64,7 @@ def run_episode(
     walls = layout.walls
     start = info["pose"][:2].copy()
     state, episode_start = None, np.array([True])
-    path, clearance = 0.0, min_clearance(info["pose"], layout, vehicle, walls)
+    path, min_clear = 0.0, clearance(info["pose"], layout, vehicle, walls)
     prev = start
     steps, t_policy = 0, 0.0
     while True:
@@ -78,7 +81,7 @@ def run_episode(
         pos = info["pose"][:2]
         path += float(np.linalg.norm(pos - prev))
         prev = pos.copy()
-        clearance = min(clearance, min_clearance(info["pose"], layout, vehicle, walls))
+        min_clear = min(min_clear, clearance(info["pose"], layout, vehicle, walls))
         if terminated or truncated:
             break
     return EpisodeResult(
@@ -87,7 +90,7 @@ def run_episode(
         collision=bool(info["collision"]),
         time=float(info["sim_time"]),
         path_length=path,
-        min_clearance=clearance,
+        min_clearance=min_clear,
         straight_distance=float(math.dist(start, layout.target)),
         steps=steps,
         decisions_per_second=steps / t_policy if t_policy > 0 else float("inf"),
@@ -183,23 +186,18 @@ def run(args: argparse.Namespace) -> int:
             spawn=args.spawn,
             recording_id=f"{args.scenario}__{args.policy}__seed{args.seed}",
         )
-        env = RecordEpisode(env, recorder, record_every=args.record_every)
+        env = RecordEpisode(
+            env,
+            recorder,
+            record_every=args.record_every,
+            diagnostics=lambda: getattr(policy, "last_diagnostics", None),
+        )
     results: list[EpisodeResult] = []
     try:
         for i in tqdm(range(args.episodes), desc=f"{args.scenario}/{args.policy}", unit="ep"):
-            hook = None
-            if recorder is not None and hasattr(env, "log_diagnostics"):
-
-                def hook(obs, action, info, _env=env):
-                    _env.log_diagnostics(getattr(policy, "last_diagnostics", None))
-
-            results.append(
-                run_episode(env, policy, args.seed + i, not args.stochastic, on_step=hook)
-            )
+            results.append(run_episode(env, policy, args.seed + i, not args.stochastic))
     finally:
-        env.close()
-        if recorder is not None:
-            recorder.close()
+        env.close()  # also closes (flushes) the recorder
     print_table(results)
     if args.json:
         with open(args.json, "w") as fh:
