@@ -216,7 +216,6 @@ class ImuConfig:
 
 Normalisation = Literal["seen", "scans", "logodds"]
 Placement = Literal["centred", "forward"]
-CountMode = Literal["scan", "beam"]
 
 
 @dataclass(frozen=True)
@@ -248,9 +247,10 @@ class GridConfig:
     """Log-odds are clipped to ±this."""
     crop_size: int = 64
     """Side of the egocentric observation crop [cells]."""
-    count_mode: CountMode = "scan"
-    """``scan``: a cell counts at most once per scan (ALGORITHMS §2.3); ``beam``: every
-    return and every beam crossing counts (the paper's per-return occurrence count)."""
+    min_returns: int = 1
+    """A cell with fewer laser returns than this in total (the paper's per-return
+    occurrence count) has probability 0 (``seen`` and ``scans``): 2 rejects single
+    spurious returns by construction."""
     logodds_threshold: float = 0.65
     """Obstacle threshold on P under ``logodds`` (unknown cells there have P = 0.5)."""
 
@@ -291,18 +291,11 @@ class GridConfig:
             "must be an integer >= 36 (SB3's minimum image size)",
         )
         _check(
-            self.count_mode in ("scan", "beam"),
+            isinstance(self.min_returns, int) and self.min_returns >= 1,
             o,
-            "count_mode",
-            self.count_mode,
-            "must be 'scan' or 'beam'",
-        )
-        _check(
-            not (self.count_mode == "beam" and self.normalisation == "scans"),
-            o,
-            "count_mode",
-            self.count_mode,
-            "'beam' counts can exceed the scan count K, so normalisation='scans' needs 'scan'",
+            "min_returns",
+            self.min_returns,
+            "must be an integer >= 1",
         )
         _check(
             isinstance(self.logodds_threshold, (int, float)) and 0.5 < self.logodds_threshold < 1,

@@ -202,7 +202,11 @@ class CarNavEnv(gym.Env):
         else:
             k = cfg.substeps - 1
         self._vstate = states[k].copy()
+        turns = round(self._vstate[2] / (2 * math.pi))
+        if turns:  # keep θ (and β with it) bounded; φ = β − θ is unchanged
+            self._vstate[2:] -= 2 * math.pi * turns
         self._pose = centres[k].copy()
+        self._pose[2] = self._vstate[2]
         self._sim_time += (k + 1) * cfg.physics_dt
         self._speed = u1
         self._steer = wrap_angle(float(self._vstate[3] - self._vstate[2]))

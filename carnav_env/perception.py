@@ -1,0 +1,1039 @@
+"""Perception: GNSS + IMU pose, laser returns to the map (Eqns 3–4) and occupancy grids (§2).
+
+This is the code the env *and* the hardware adapter run (ALGORITHMS §1.3–1.4, §2).
+
+Pose (ALGORITHMS §1.2–1.3)
+    :func:`estimate_pose` turns a geodetic fix (Eqns 1–2, :mod:`carnav_env.geodesy`)
+    and the IMU's roll, pitch and NED yaw into the ENU-planar car-centre pose
+    ``[x, y, θ]``, removing the antenna lever arm with the full attitude;
+    θ = wrap(π/2 − ψ).
+
+Scan to world (Eqns 3–4, ALGORITHMS §1.4)
+    Eqn 3: ``x_l = r cos θ_l, y_l = r sin θ_l`` with ``θ_l = a + 90°`` for the
+    body-frame beam angle ``a`` of :class:`~carnav_env.config.LidarConfig`
+    (CCW from the heading); scanner → body FRD: ``p_b = (y_l, x_l, 0) + d_s``
+    with the mount lever arm ``d_s``; Eqn 4: ``P_t = R_z(ψ) R_y(θ_p) R_x(φ_r) p_b + t``
+    (NED), then x = E, y = N. No-echo returns (``r ≥ max_range``, or +inf as in
+    ROS REP 117) and self-hits (inside the car's footprint) are filtered;
+    no-echo beams are kept as max-range endpoints for free-space traversal.
+
+Occupancy grids (ALGORITHMS §2.1–2.4)
+    A fixed global grid (:class:`GridSpec`, origin at the lower-left corner) and
+    a local window that moves and rotates with the vehicle (``centred`` or
+    ``forward``, §2.2). Each scan updates, for the cells whose centre is inside
+    the window (§2.2 membership test): ``hits`` (cells with a return), ``seen``
+    (hit cells plus cells traversed by a beam, Amanatides–Woo) and clipped
+    log-odds, each at most once per cell per scan (§2.3 steps 2–4), plus the
+    paper's per-return occurrence count ``returns``.
+    :meth:`OccupancyGrid.probability` gives the "probability of occurrence" as
+    ``hits/seen`` (``seen ≥ N_min``), ``hits/K`` (paper-literal ``scans``) or
+    ``1 − 1/(1 + e^ℓ)`` (``logodds``); thresholding labels obstacle cells and
+    :meth:`OccupancyGrid.clusters` groups them (8-connectivity, §2.4 option B).
+
+Hot parts are numba kernels (``cache=True``, no fastmath); everything is
+deterministic and draws no random numbers.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import ndimage
+
+from carnav_env.config import CarNavConfig, GnssConfig, GridConfig, LidarConfig, VehicleParams
+from carnav_env.geodesy import TangentPlane
+from carnav_env.sensors import Attitude, GnssFix, beam_angles, tangent_plane, yaw_to_heading
+
+MAX_GRID_CELLS = 16_000_000
+"""Largest global grid accepted (about 320 MB of per-cell state) [cells]."""
+
+_NORMALISATION_CODE = {"seen": 0, "scans": 1, "logodds": 2}
+
+
+# --------------------------------------------------------------------------- Eqn 4 maths
+def _rotation_tuple(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return (
+        cp * cy,
+        sr * sp * cy - cr * sy,
+        cr * sp * cy + sr * sy,
+        cp * sy,
+        sr * sp * sy + cr * cy,
+        cr * sp * sy - sr * cy,
+        -sp,
+        sr * cp,
+        cr * cp,
+    )
+
+
+def rotation_body_to_ned(roll: float, pitch: float, yaw: float) -> NDArray[np.float64]:
+    """R_b^t = R_z(ψ) R_y(θ_p) R_x(φ_r), the ZYX rotation of Eqn 4 (body FRD → NED).
+
+    Args:
+        roll: Roll φ_r [rad].
+        pitch: Pitch θ_p [rad].
+        yaw: NED yaw ψ (from north towards east) [rad].
+
+    Returns:
+        The 3×3 rotation matrix.
+    """
+    return np.array(_rotation_tuple(float(roll), float(pitch), float(yaw))).reshape(3, 3)
+
+
+def laser_to_body(
+    ranges: ArrayLike, theta_l: ArrayLike, lever_arm: ArrayLike = (0.0, 0.0, 0.0)
+) -> NDArray[np.float64]:
+    """Eqn 3 and the scanner → body permutation: polar returns to body FRD points [m].
+
+    ``x_l = r cos θ_l`` (to the right), ``y_l = r sin θ_l`` (forward),
+    ``p_b = (y_l, x_l, 0) + d_s``.
+
+    Args:
+        ranges: ``(B,)`` ranges r_l [m].
+        theta_l: ``(B,)`` scanner beam angles θ_l [rad], CCW from the right-hand side.
+        lever_arm: Scanner position d_s in the body FRD frame [m].
+
+    Returns:
+        ``(B, 3)`` points in the body FRD frame [m].
+    """
+    r = np.asarray(ranges, dtype=np.float64)
+    th = np.asarray(theta_l, dtype=np.float64)
+    xl, yl = r * np.cos(th), r * np.sin(th)
+    return np.stack([yl, xl, np.zeros_like(r)], axis=-1) + np.asarray(lever_arm, dtype=np.float64)
+
+
+def body_to_tangent(
+    points_body: ArrayLike, t_ned: ArrayLike, roll: float, pitch: float, yaw: float
+) -> NDArray[np.float64]:
+    """Eqn 4: body FRD points to the NED tangent plane, ``P_t = R_b^t p_b + t``.
+
+    Args:
+        points_body: ``(B, 3)`` body FRD points [m].
+        t_ned: Tangent-plane NED position of the body origin [m].
+        roll: Roll [rad].
+        pitch: Pitch [rad].
+        yaw: NED yaw [rad].
+
+    Returns:
+        ``(B, 3)`` NED points [m].
+    """
+    p = np.asarray(points_body, dtype=np.float64).reshape(-1, 3)
+    return p @ rotation_body_to_ned(roll, pitch, yaw).T + np.asarray(t_ned, dtype=np.float64)
+
+
+def _check_attitude(attitude: Attitude) -> tuple[float, float, float]:
+    roll, pitch, yaw = (float(v) for v in attitude)
+    if not (math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)):
+        raise ValueError(f"attitude={attitude!r} must be finite")
+    return roll, pitch, yaw
+
+
+def _estimate(
+    fix: GnssFix, rot: tuple[float, ...], yaw: float, cfg: GnssConfig, plane: TangentPlane
+) -> NDArray[np.float64]:
+    e, n, _ = plane.to_enu(fix.lat_deg, fix.lon_deg, fix.h)
+    # Antenna lever arm in body FRD: forward, right = −left, down = −height.
+    dx, dy, dz = cfg.antenna_x, -cfg.antenna_y, -cfg.antenna_h
+    off_n = rot[0] * dx + rot[1] * dy + rot[2] * dz
+    off_e = rot[3] * dx + rot[4] * dy + rot[5] * dz
+    return np.array([e - off_e, n - off_n, yaw_to_heading(yaw)])
+
+
+def estimate_pose(
+    fix: GnssFix,
+    attitude: Attitude,
+    gnss_cfg: GnssConfig,
+    plane: TangentPlane | None = None,
+) -> NDArray[np.float64]:
+    """Car-centre pose ``[x, y, θ]`` (ENU-planar) from a GNSS fix and the IMU attitude.
+
+    The antenna position (Eqns 1–2) minus the antenna lever arm rotated by the
+    full attitude (Eqn 4's matrix); θ = wrap(π/2 − ψ) (ALGORITHMS §1.3). A fix
+    with ``valid=False`` is used as it is (the held position); callers decide
+    whether to trust it.
+
+    Args:
+        fix: The receiver's fix (antenna latitude, longitude, ellipsoidal height).
+        attitude: IMU roll, pitch and NED yaw [rad].
+        gnss_cfg: Antenna lever arm and tangent-plane origin.
+        plane: The tangent plane; defaults to the one at ``gnss_cfg``'s origin.
+
+    Returns:
+        ``[x, y, θ]`` [m, m, rad] of the car centre (wheelbase midpoint, on the ground).
+
+    Raises:
+        ValueError: a latitude outside ±90°, non-finite values, or a fix more
+            than 50 km from the origin.
+    """
+    roll, pitch, yaw = _check_attitude(attitude)
+    if plane is None:
+        plane = tangent_plane(gnss_cfg)
+    return _estimate(fix, _rotation_tuple(roll, pitch, yaw), yaw, gnss_cfg, plane)
+
+
+# --------------------------------------------------------------------------- scan to world
+class ScanPoints(NamedTuple):
+    """One scan mapped to the planar world frame (fresh arrays)."""
+
+    points: NDArray[np.float64]
+    """``(K, 2)`` world positions of the valid returns [m]."""
+    heights: NDArray[np.float64]
+    """``(K,)`` height of each return above the car-centre ground point [m]."""
+    free_ends: NDArray[np.float64]
+    """``(F, 2)`` world endpoints of the no-echo beams, at maximum range [m]."""
+    origin: NDArray[np.float64]
+    """``(2,)`` world position of the scanner (start of every beam) [m]."""
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_kernel(ranges, cos_a, sin_a, cx, cy, rot, lever, limits, pts, hts, free):  # noqa: D103
+    # lever = d_s in FRD; limits = (max_range, half_len, half_wid, band_lo, band_hi, use_band)
+    max_range = limits[0]
+    half_len = limits[1]
+    half_wid = limits[2]
+    use_band = limits[5] > 0.0
+    dx = lever[0]
+    dy = lever[1]
+    dz = lever[2]
+    on = rot[0] * dx + rot[1] * dy + rot[2] * dz
+    oe = rot[3] * dx + rot[4] * dy + rot[5] * dz
+    npts = 0
+    nfree = 0
+    for b in range(ranges.shape[0]):
+        r = np.float64(ranges[b])
+        if not (r >= 0.0):  # NaN, negative or −inf
+            return npts, nfree, b, cx + oe, cy + on
+        echo = r < max_range
+        if not echo:
+            r = max_range
+        bx = r * cos_a[b] + dx
+        by = -r * sin_a[b] + dy
+        if echo and abs(bx) <= half_len and abs(by) <= half_wid:
+            continue  # self-hit inside the footprint
+        pn = rot[0] * bx + rot[1] * by + rot[2] * dz
+        pe = rot[3] * bx + rot[4] * by + rot[5] * dz
+        if echo:
+            up = -(rot[6] * bx + rot[7] * by + rot[8] * dz)
+            if use_band and not (limits[3] <= up <= limits[4]):
+                continue
+            pts[npts, 0] = cx + pe
+            pts[npts, 1] = cy + pn
+            hts[npts] = up
+            npts += 1
+        else:
+            free[nfree, 0] = cx + pe
+            free[nfree, 1] = cy + pn
+            nfree += 1
+    return npts, nfree, -1, cx + oe, cy + on
+
+
+def _scan_limits(
+    lidar: LidarConfig, vehicle: VehicleParams, height_band: tuple[float, float] | None
+) -> NDArray[np.float64]:
+    lo, hi, use = (0.0, 0.0, 0.0) if height_band is None else (*height_band, 1.0)
+    if use and not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ValueError(f"height_band={height_band!r} must be finite (low, high), low < high")
+    return np.array(
+        [lidar.max_range, 0.5 * vehicle.length, 0.5 * vehicle.width, lo, hi, use],
+        dtype=np.float64,
+    )
+
+
+def _validate_ranges(ranges: ArrayLike, n_beams: int) -> NDArray:
+    r = np.asarray(ranges)
+    if r.dtype not in (np.float32, np.float64):
+        r = r.astype(np.float64)
+    if r.ndim != 1 or r.shape[0] != n_beams:
+        raise ValueError(f"ranges must have shape ({n_beams},), got {r.shape}")
+    return np.ascontiguousarray(r)
+
+
+def _raise_bad_range(ranges: NDArray, b: int) -> None:
+    raise ValueError(
+        f"ranges[{b}]={float(ranges[b])!r} is invalid: ranges must be >= 0 and not NaN "
+        "(no echo is max_range or +inf)"
+    )
+
+
+@functools.lru_cache(maxsize=32)
+def _beam_trig(lidar: LidarConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    a = beam_angles(lidar)
+    cos_a, sin_a = np.cos(a), np.sin(a)
+    cos_a.flags.writeable = False
+    sin_a.flags.writeable = False
+    return cos_a, sin_a
+
+
+def scan_to_world(
+    ranges: ArrayLike,
+    pose: ArrayLike,
+    lidar: LidarConfig,
+    vehicle: VehicleParams,
+    roll: float = 0.0,
+    pitch: float = 0.0,
+    *,
+    scanner_height: float = 0.0,
+    height_band: tuple[float, float] | None = None,
+) -> ScanPoints:
+    """Eqns 3–4: map one scan to the planar world frame and filter it.
+
+    Args:
+        ranges: ``(n_beams,)`` ranges [m], beam order of :func:`~carnav_env.sensors.beam_angles`.
+            ``r ≥ max_range`` or ``+inf`` means no echo.
+        pose: Car-centre pose (x [m], y [m], θ [rad]), ENU-planar; the NED yaw of
+            Eqn 4 is ψ = π/2 − θ.
+        lidar: Scanner configuration (beam angles, max range, mount lever arm).
+        vehicle: Footprint (length × width about the car centre) for the self-hit filter.
+        roll: IMU roll [rad] (0 in the flat simulated world).
+        pitch: IMU pitch [rad].
+        scanner_height: Scanner height above the car-centre ground point [m].
+        height_band: Keep only returns whose height above that point lies in
+            ``[low, high]`` [m] (ground-strike rejection, §1.4); ``None`` keeps all.
+
+    Returns:
+        :class:`ScanPoints` with fresh arrays.
+
+    Raises:
+        ValueError: wrong shape, NaN, negative or −inf ranges (naming the beam),
+            or a non-finite pose or attitude.
+    """
+    r = _validate_ranges(ranges, lidar.n_beams)
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64)[:3])
+    roll, pitch = float(roll), float(pitch)
+    if not all(math.isfinite(v) for v in (x, y, th, roll, pitch, scanner_height)):
+        raise ValueError(
+            f"pose={pose!r}, roll={roll!r}, pitch={pitch!r}, "
+            f"scanner_height={scanner_height!r} must be finite"
+        )
+    rot = np.array(_rotation_tuple(roll, pitch, 0.5 * math.pi - th))
+    lever = np.array([lidar.mount_x, -lidar.mount_y, -float(scanner_height)])
+    cos_a, sin_a = _beam_trig(lidar)
+    n = r.shape[0]
+    pts = np.empty((n, 2))
+    hts = np.empty(n)
+    free = np.empty((n, 2))
+    npts, nfree, bad, ox, oy = _scan_kernel(
+        r, cos_a, sin_a, x, y, rot, lever, _scan_limits(lidar, vehicle, height_band), pts, hts, free
+    )
+    if bad >= 0:
+        _raise_bad_range(r, bad)
+    return ScanPoints(pts[:npts], hts[:npts], free[:nfree], np.array([ox, oy]))
+
+
+# --------------------------------------------------------------------------- grid geometry
+@dataclass(frozen=True)
+class GridSpec:
+    """Geometry of the fixed global grid (ALGORITHMS §2.1).
+
+    Cell ``(ix, iy)`` covers ``[x_min + ix·c, x_min + (ix+1)·c) × [y_min + iy·c, …)``;
+    arrays are indexed ``[iy, ix]`` (row = iy, y up).
+    """
+
+    x_min: float
+    """x of the lower-left (south-west) corner [m]."""
+    y_min: float
+    """y of the lower-left corner [m]."""
+    cell: float
+    """Cell size c [m]."""
+    nx: int
+    """Number of columns (along x)."""
+    ny: int
+    """Number of rows (along y)."""
+
+    def __post_init__(self) -> None:
+        for name in ("x_min", "y_min", "cell"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"GridSpec.{name}={v!r} is invalid: must be a finite number")
+        if not self.cell > 0:
+            raise ValueError(f"GridSpec.cell={self.cell!r} is invalid: must be > 0")
+        for name in ("nx", "ny"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and v >= 1):
+                raise ValueError(f"GridSpec.{name}={v!r} is invalid: must be an integer >= 1")
+        if self.nx * self.ny > MAX_GRID_CELLS:
+            raise ValueError(
+                f"GridSpec.nx={self.nx!r} × ny={self.ny!r} is invalid: more than "
+                f"{MAX_GRID_CELLS} cells; use a larger cell or smaller bounds"
+            )
+
+    @classmethod
+    def covering(cls, bounds: tuple[float, float, float, float], grid_cfg: GridConfig) -> GridSpec:
+        """The grid covering ``bounds`` (x_min, y_min, x_max, y_max) plus ``grid_cfg.margin``."""
+        x0, y0, x1, y1 = (float(v) for v in bounds)
+        if not (all(math.isfinite(v) for v in (x0, y0, x1, y1)) and x1 > x0 and y1 > y0):
+            raise ValueError(f"bounds={bounds!r} must be finite (x_min, y_min, x_max, y_max)")
+        m, c = grid_cfg.margin, grid_cfg.cell
+        nx = max(1, math.ceil((x1 - x0 + 2 * m) / c - 1e-9))
+        ny = max(1, math.ceil((y1 - y0 + 2 * m) / c - 1e-9))
+        return cls(x0 - m, y0 - m, c, nx, ny)
+
+    @property
+    def x_max(self) -> float:
+        """Right edge x_max = x_min + nx·c [m]."""
+        return self.x_min + self.nx * self.cell
+
+    @property
+    def y_max(self) -> float:
+        """Top edge y_max = y_min + ny·c [m]."""
+        return self.y_min + self.ny * self.cell
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Array shape ``(ny, nx)``."""
+        return (self.ny, self.nx)
+
+    def index(self, x: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Cell indices ``(ix, iy)`` = floor((p − p_min)/c) of world points (may be outside)."""
+        ix = np.floor((np.asarray(x, dtype=np.float64) - self.x_min) / self.cell)
+        iy = np.floor((np.asarray(y, dtype=np.float64) - self.y_min) / self.cell)
+        return ix.astype(np.int64), iy.astype(np.int64)
+
+    def centre(
+        self, ix: ArrayLike, iy: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """World centres of cells ``(ix, iy)`` [m]."""
+        cx = self.x_min + (np.asarray(ix, dtype=np.float64) + 0.5) * self.cell
+        cy = self.y_min + (np.asarray(iy, dtype=np.float64) + 0.5) * self.cell
+        return cx, cy
+
+
+def _window_params(pose: ArrayLike, cfg: GridConfig) -> tuple[float, ...]:
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64)[:3])
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+        raise ValueError(f"pose={pose!r} must be finite")
+    off = 0.5 * cfg.local_length if cfg.placement == "forward" else 0.0
+    return x, y, math.cos(th), math.sin(th), 0.5 * cfg.local_length, 0.5 * cfg.local_width, off
+
+
+# --------------------------------------------------------------------------- grid kernels
+@numba.njit(cache=True, nogil=True, inline="always")
+def _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, hx, hy, off):
+    # ALGORITHMS §2.2 membership of the centre of cell (ix, iy).
+    cx = x_min + (ix + 0.5) * cell - px
+    cy = y_min + (iy + 0.5) * cell - py
+    return abs(c * cx + s * cy - off) <= hx and abs(-s * cx + c * cy) <= hy
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clip_box(a0, da, a_lo, a_hi, b0, db, b_lo, b_hi, t0, t1):
+    # Liang–Barsky: the part [t0, t1] of a0 + t·da, b0 + t·db inside the box; empty
+    # (t0 >= t1) when the box is empty or missed.
+    if a_lo >= a_hi or b_lo >= b_hi:
+        return 1.0, 0.0
+    for j in range(4):
+        if j == 0:
+            p, q = -da, a0 - a_lo
+        elif j == 1:
+            p, q = da, a_hi - a0
+        elif j == 2:
+            p, q = -db, b0 - b_lo
+        else:
+            p, q = db, b_hi - b0
+        if p == 0.0:
+            if q < 0.0:
+                return 1.0, 0.0
+        else:
+            r = q / p
+            if p < 0.0:
+                if r > t0:
+                    t0 = r
+            elif r < t1:
+                t1 = r
+    return t0, t1
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_kernel(counts, logodds, gp, wp, lp, origin, pts, free, scan):  # noqa: D103
+    # counts (ny, nx, 4) int32: [..., 0] hits (scans with a return), 1 seen (scans that
+    # hit or traversed the cell), 2 returns (every return), 3 stamp = 2·scan + hit flag.
+    # gp = (x_min, y_min, cell); wp = window (px, py, cos θ, sin θ, L_x/2, L_y/2, o_x);
+    # lp = (l_occ, l_free, l_clip). Scalars are unpacked once: it is several times faster.
+    ny = counts.shape[0]
+    nx = counts.shape[1]
+    x_min = gp[0]
+    y_min = gp[1]
+    cell = gp[2]
+    x_max = x_min + nx * cell
+    y_max = y_min + ny * cell
+    px = wp[0]
+    py = wp[1]
+    c = wp[2]
+    s = wp[3]
+    whx = wp[4] + 1e-9
+    why = wp[5] + 1e-9
+    off = wp[6]
+    l_occ = lp[0]
+    l_free = lp[1]
+    l_clip = lp[2]
+    hit_mark = 2 * scan + 1
+    free_mark = 2 * scan
+    # Phase 1: the cells holding a return (hits and seen at most once per scan).
+    for k in range(pts.shape[0]):
+        ix = int(math.floor((pts[k, 0] - x_min) / cell))
+        iy = int(math.floor((pts[k, 1] - y_min) / cell))
+        if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+            continue
+        if not _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off):
+            continue
+        counts[iy, ix, 2] += 1
+        if counts[iy, ix, 3] == hit_mark:
+            continue
+        counts[iy, ix, 3] = hit_mark
+        counts[iy, ix, 0] += 1
+        counts[iy, ix, 1] += 1
+        v = logodds[iy, ix] + l_occ
+        logodds[iy, ix] = v if v < l_clip else l_clip
+    # Phase 2: free space along every beam (Amanatides–Woo), clipped (Liang–Barsky)
+    # to the window inflated by 0.75 cell and to the grid; the membership test
+    # then decides per cell.
+    ox = origin[0]
+    oy = origin[1]
+    qx0 = c * (ox - px) + s * (oy - py) - off
+    qy0 = -s * (ox - px) + c * (oy - py)
+    hx = wp[4] + 0.75 * cell
+    hy = wp[5] + 0.75 * cell
+    shx = wp[4] - 0.7072 * cell
+    shy = wp[5] - 0.7072 * cell
+    n_pts = pts.shape[0]
+    for k in range(n_pts + free.shape[0]):
+        is_hit = k < n_pts
+        if is_hit:
+            ex = pts[k, 0]
+            ey = pts[k, 1]
+        else:
+            ex = free[k - n_pts, 0]
+            ey = free[k - n_pts, 1]
+        dx = ex - ox
+        dy = ey - oy
+        dqx = c * dx + s * dy
+        dqy = -s * dx + c * dy
+        t0, t1 = _clip_box(qx0, dqx, -hx, hx, qy0, dqy, -hy, hy, 0.0, 1.0)
+        t0, t1 = _clip_box(ox, dx, x_min, x_max, oy, dy, y_min, y_max, t0, t1)
+        if t0 >= t1:
+            continue
+        # Where the beam runs inside the window shrunk by a cell half-diagonal, every
+        # cell it crosses has its centre inside the window: no membership test there.
+        ua, ub = _clip_box(qx0, dqx, -shx, shx, qy0, dqy, -shy, shy, 0.0, 1.0)
+        ua = (ua - t0) / (t1 - t0)
+        ub = (ub - t0) / (t1 - t0)
+        whole = t1 >= 1.0
+        if t0 <= 0.0:
+            gx0 = (ox - x_min) / cell
+            gy0 = (oy - y_min) / cell
+        else:
+            gx0 = (ox + t0 * dx - x_min) / cell
+            gy0 = (oy + t0 * dy - y_min) / cell
+        if whole:
+            gx1 = (ex - x_min) / cell
+            gy1 = (ey - y_min) / cell
+        else:
+            gx1 = (ox + t1 * dx - x_min) / cell
+            gy1 = (oy + t1 * dy - y_min) / cell
+        ix = int(math.floor(gx0))
+        iy = int(math.floor(gy0))
+        ixe = int(math.floor(gx1))
+        iye = int(math.floor(gy1))
+        ddx = gx1 - gx0
+        ddy = gy1 - gy0
+        if ddx > 0.0:
+            sx = 1
+            tdx = 1.0 / ddx
+            tmx = (ix + 1 - gx0) * tdx
+        elif ddx < 0.0:
+            sx = -1
+            tdx = -1.0 / ddx
+            tmx = (gx0 - ix) * tdx
+        else:
+            sx = 0
+            tdx = np.inf
+            tmx = np.inf
+        if ddy > 0.0:
+            sy = 1
+            tdy = 1.0 / ddy
+            tmy = (iy + 1 - gy0) * tdy
+        elif ddy < 0.0:
+            sy = -1
+            tdy = -1.0 / ddy
+            tmy = (gy0 - iy) * tdy
+        else:
+            sy = 0
+            tdy = np.inf
+            tmy = np.inf
+        nsteps = abs(ixe - ix) + abs(iye - iy)
+        if is_hit and whole:
+            nsteps -= 1  # the end cell is the hit cell, already counted
+        u_in = 0.0
+        for _ in range(nsteps + 1):
+            u_out = tmx if tmx < tmy else tmy
+            if (
+                0 <= ix < nx
+                and 0 <= iy < ny
+                and (
+                    (u_in >= ua and u_out <= ub)
+                    or _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off)
+                )
+            ):
+                if counts[iy, ix, 3] < free_mark:  # not yet hit or traversed in this scan
+                    counts[iy, ix, 3] = free_mark
+                    counts[iy, ix, 1] += 1
+                    v = logodds[iy, ix] + l_free
+                    logodds[iy, ix] = v if v > -l_clip else -l_clip
+            u_in = u_out
+            if tmx < tmy:
+                ix += sx
+                tmx += tdx
+            else:
+                iy += sy
+                tmy += tdy
+
+
+@numba.njit(cache=True, nogil=True)
+def _sample_kernel(counts, logodds, gp, sp, mode, min_seen, min_returns, scans, out_u8, out_f):  # noqa: D103,E501
+    # sp = (px, py, cos θ, sin θ, x0_body, y0_body): sample (r, q) sits at body
+    # (x0 + (q + 0.5)·cell, y0 + (r + 0.5)·cell), nearest global cell. Writes uint8
+    # round(255·P) into out_u8 (1, R, C) when it has rows, else float32 P into out_f.
+    # P per cell exactly as OccupancyGrid.probability (float64 maths, then float32).
+    ny = counts.shape[0]
+    nx = counts.shape[1]
+    x_min = gp[0]
+    y_min = gp[1]
+    cell = gp[2]
+    inv = 1.0 / cell
+    to_u8 = out_u8.shape[1] > 0
+    rows = out_u8.shape[1] if to_u8 else out_f.shape[0]
+    cols = out_u8.shape[2] if to_u8 else out_f.shape[1]
+    c = sp[2]
+    s = sp[3]
+    xb0 = sp[4] + 0.5 * cell
+    for r in range(rows):
+        yb = sp[5] + (r + 0.5) * cell
+        bx = sp[0] + c * xb0 - s * yb - x_min
+        by = sp[1] + s * xb0 + c * yb - y_min
+        for q in range(cols):
+            ix = int(math.floor((bx + c * cell * q) * inv))
+            iy = int(math.floor((by + s * cell * q) * inv))
+            p = np.float32(0.0)
+            if 0 <= ix < nx and 0 <= iy < ny:
+                if mode == 0:
+                    n = counts[iy, ix, 1]
+                    if n >= min_seen and counts[iy, ix, 2] >= min_returns:
+                        p = np.float32(counts[iy, ix, 0] / n)
+                elif mode == 1:
+                    if scans > 0 and counts[iy, ix, 2] >= min_returns:
+                        p = np.float32(min(counts[iy, ix, 0] / scans, 1.0))
+                else:
+                    p = np.float32(1.0 - 1.0 / (1.0 + math.exp(np.float64(logodds[iy, ix]))))
+            elif mode == 2:
+                p = np.float32(0.5)
+            if to_u8:
+                out_u8[0, r, q] = np.uint8(np.rint(255.0 * np.float64(p)))
+            else:
+                out_f[r, q] = p
+
+
+# --------------------------------------------------------------------------- occupancy grid
+class Cluster(NamedTuple):
+    """A connected group of obstacle cells (ALGORITHMS §2.4 option B)."""
+
+    cells: NDArray[np.int64]
+    """``(n, 2)`` cell indices ``[ix, iy]``."""
+    centres: NDArray[np.float64]
+    """``(n, 2)`` world cell centres [m]."""
+    centroid: NDArray[np.float64]
+    """``(2,)`` mean of the cell centres [m]."""
+
+    def nearest(self, point: ArrayLike) -> tuple[NDArray[np.float64], float]:
+        """The cell centre nearest to ``point`` and its distance d_RO [m] (§2.4)."""
+        d = np.hypot(*(self.centres - np.asarray(point, dtype=np.float64)[:2]).T)
+        i = int(np.argmin(d))
+        return self.centres[i].copy(), float(d[i])
+
+
+class OccupancyGrid:
+    """The global occupancy grid with its per-cell counts (ALGORITHMS §2.1–2.4).
+
+    Attributes (views, do not write), all ``(ny, nx)``: ``hits`` (int32, scans with a
+    return in the cell, §2.3 H_k), ``seen`` (int32, scans that hit or traversed it,
+    V_k ∪ H_k), ``returns`` (int32, every return: the paper's occurrence count),
+    ``logodds`` (float32, one update per cell per scan: ``l_occ`` if hit, else
+    ``l_free`` if traversed, clipped); ``scans`` is the number K of scans
+    integrated. Every statistic is kept, so every normalisation is available.
+
+    Args:
+        spec: Grid geometry.
+        cfg: Window, counting, normalisation and threshold settings.
+    """
+
+    def __init__(self, spec: GridSpec, cfg: GridConfig) -> None:
+        if not isinstance(spec, GridSpec):
+            raise ValueError(f"spec must be a GridSpec, got {spec!r}")
+        if not isinstance(cfg, GridConfig):
+            raise ValueError(f"cfg must be a GridConfig, got {cfg!r}")
+        self.spec = spec
+        self.cfg = cfg
+        self._counts = np.zeros((spec.ny, spec.nx, 4), dtype=np.int32)
+        self.logodds = np.zeros(spec.shape, dtype=np.float32)
+        self.scans = 0
+        self._gp = np.array([spec.x_min, spec.y_min, spec.cell])
+        self._lp = np.array([cfg.logodds_occ, cfg.logodds_free, cfg.logodds_clip])
+
+    @property
+    def hits(self) -> NDArray[np.int32]:
+        """Occurrence counts ``(ny, nx)``: scans with at least one return in the cell."""
+        return self._counts[:, :, 0]
+
+    @property
+    def seen(self) -> NDArray[np.int32]:
+        """Observation counts ``(ny, nx)`` (scans that hit or traversed the cell)."""
+        return self._counts[:, :, 1]
+
+    @property
+    def returns(self) -> NDArray[np.int32]:
+        """Laser returns per cell ``(ny, nx)`` (the paper's occurrence value, Fig. 6)."""
+        return self._counts[:, :, 2]
+
+    def reset(self) -> None:
+        """Zero every count (K = 0)."""
+        self._counts[:] = 0
+        self.logodds[:] = 0.0
+        self.scans = 0
+
+    def update(self, scan: ScanPoints, pose: ArrayLike) -> None:
+        """Integrate one scan (§2.3): hits, free-space traversal, log-odds; K += 1.
+
+        Only cells whose centre lies in the local window at ``pose`` change.
+
+        Args:
+            scan: The scan in world coordinates (:func:`scan_to_world`).
+            pose: Car-centre pose (x, y, θ) that places the local window.
+        """
+        pts = np.ascontiguousarray(scan.points, dtype=np.float64).reshape(-1, 2)
+        free = np.ascontiguousarray(scan.free_ends, dtype=np.float64).reshape(-1, 2)
+        origin = np.ascontiguousarray(scan.origin, dtype=np.float64).reshape(2)
+        if not (np.isfinite(pts).all() and np.isfinite(free).all() and np.isfinite(origin).all()):
+            raise ValueError("OccupancyGrid.update: scan contains non-finite coordinates")
+        self._update(pts, free, origin, np.array(_window_params(pose, self.cfg)))
+
+    def _update(self, pts, free, origin, wp) -> None:
+        self.scans += 1
+        _update_kernel(
+            self._counts,
+            self.logodds,
+            self._gp,
+            wp,
+            self._lp,
+            origin,
+            pts,
+            free,
+            self.scans,
+        )
+
+    def _mode(self, normalisation: str | None) -> int:
+        norm = self.cfg.normalisation if normalisation is None else normalisation
+        if norm not in _NORMALISATION_CODE:
+            raise ValueError(f"normalisation={norm!r} must be 'seen', 'scans' or 'logodds'")
+        return _NORMALISATION_CODE[norm]
+
+    def probability(self, normalisation: str | None = None) -> NDArray[np.float32]:
+        """Probability of occurrence P ``(ny, nx)`` float32 (§2.3), a fresh array.
+
+        Cost O(nx·ny): about 20–60 µs for 160 × 160 cells.
+
+        Args:
+            normalisation: ``seen`` (hits/seen where seen ≥ ``min_seen``, else 0),
+                ``scans`` (hits/K) or ``logodds`` (1 − 1/(1 + e^ℓ)); default from the
+                config. Under ``seen`` and ``scans`` a cell with fewer than
+                ``min_returns`` returns has P = 0.
+        """
+        mode = self._mode(normalisation)
+        hits = self.hits.astype(np.float64)
+        enough = self.returns >= self.cfg.min_returns
+        if mode == 0:
+            seen = self.seen
+            out = np.zeros(self.spec.shape)
+            ok = (seen >= self.cfg.min_seen) & enough
+            out[ok] = hits[ok] / seen[ok]
+            return out.astype(np.float32)
+        if mode == 1:
+            if self.scans == 0:
+                return np.zeros(self.spec.shape, dtype=np.float32)
+            return np.where(enough, np.minimum(hits / self.scans, 1.0), 0.0).astype(np.float32)
+        return (1.0 - 1.0 / (1.0 + np.exp(self.logodds.astype(np.float64)))).astype(np.float32)
+
+    def threshold(self, normalisation: str | None = None) -> float:
+        """The obstacle threshold in force: ``logodds_threshold`` for log-odds, else τ."""
+        mode = self._mode(normalisation)
+        return self.cfg.logodds_threshold if mode == 2 else self.cfg.threshold
+
+    def obstacle_mask(
+        self, threshold: float | None = None, normalisation: str | None = None
+    ) -> NDArray[np.bool_]:
+        """Cells labelled as obstacles, ``P ≥ threshold`` ``(ny, nx)`` (§2.3)."""
+        tau = self.threshold(normalisation) if threshold is None else float(threshold)
+        if not 0.0 < tau <= 1.0:
+            raise ValueError(f"threshold={threshold!r} must be in (0, 1]")
+        return self.probability(normalisation) >= np.float32(tau)
+
+    def clusters(
+        self,
+        threshold: float | None = None,
+        normalisation: str | None = None,
+        max_extent: float | None = None,
+    ) -> list[Cluster]:
+        """Connected components (8-connectivity) of the obstacle mask (§2.4 option B).
+
+        Args:
+            threshold: Obstacle threshold; default from the config.
+            normalisation: Probability normalisation; default from the config.
+            max_extent: Split clusters into square tiles of this side [m] so that
+                large non-convex clusters stay close to the convexity assumption
+                of the potential field; ``None`` keeps them whole.
+
+        Returns:
+            Clusters in scan order of their first cell (row-major from the bottom).
+        """
+        if max_extent is not None and not (math.isfinite(max_extent) and max_extent > 0):
+            raise ValueError(f"max_extent={max_extent!r} must be > 0")
+        labels, n = ndimage.label(self.obstacle_mask(threshold, normalisation), np.ones((3, 3)))
+        out: list[Cluster] = []
+        if n == 0:
+            return out
+        iy, ix = np.nonzero(labels)
+        lab = labels[iy, ix]
+        order = np.argsort(lab, kind="stable")
+        iy, ix, lab = iy[order], ix[order], lab[order]
+        splits = np.flatnonzero(np.diff(lab)) + 1
+        for gx, gy in zip(np.split(ix, splits), np.split(iy, splits), strict=True):
+            groups = [(gx, gy)]
+            if max_extent is not None:
+                tile = max(1, int(max_extent // self.spec.cell))
+                key = ((gx - gx.min()) // tile) * (gy.max() + 1) + (gy - gy.min()) // tile
+                groups = [(gx[key == k], gy[key == k]) for k in np.unique(key)]
+            for cx_i, cy_i in groups:
+                cells = np.stack([cx_i, cy_i], axis=1).astype(np.int64)
+                centres = np.stack(self.spec.centre(cx_i, cy_i), axis=1)
+                out.append(Cluster(cells, centres, centres.mean(axis=0)))
+        return out
+
+    def in_window(self, pose: ArrayLike) -> NDArray[np.bool_]:
+        """Cells whose centre lies in the local window at ``pose`` ``(ny, nx)`` (§2.2)."""
+        px, py, c, s, hx, hy, off = _window_params(pose, self.cfg)
+        cx, cy = self.spec.centre(np.arange(self.spec.nx), np.arange(self.spec.ny))
+        dx, dy = cx[None, :] - px, cy[:, None] - py
+        qx, qy = c * dx + s * dy - off, -s * dx + c * dy
+        return (np.abs(qx) <= hx + 1e-9) & (np.abs(qy) <= hy + 1e-9)
+
+    def _sample(self, pose, rows, cols, x0, y0, normalisation, to_u8):
+        x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64)[:3])
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            raise ValueError(f"pose={pose!r} must be finite")
+        sp = np.array([x, y, math.cos(th), math.sin(th), x0, y0])
+        u8 = np.zeros((1, rows, cols) if to_u8 else (1, 0, 0), dtype=np.uint8)
+        f = np.zeros((0, 0) if to_u8 else (rows, cols), dtype=np.float32)
+        _sample_kernel(
+            self._counts,
+            self.logodds,
+            self._gp,
+            sp,
+            self._mode(normalisation),
+            self.cfg.min_seen,
+            self.cfg.min_returns,
+            self.scans,
+            u8,
+            f,
+        )
+        return u8 if to_u8 else f
+
+    def crop(
+        self, pose: ArrayLike, size: int | None = None, normalisation: str | None = None
+    ) -> NDArray[np.uint8]:
+        """Egocentric ``(1, S, S)`` uint8 crop, value round(255·P), nearest cell.
+
+        Crop cell ``(r, c)`` is centred at body ``x_b = (c + 0.5 − S/2)·cell``
+        (forward), ``y_b = (r + 0.5 − S/2)·cell`` (left) of ``pose`` (the convention
+        of :mod:`carnav_env.observation`); outside the global grid P is that of an
+        unknown cell (0, or 0.5 under ``logodds``).
+
+        Args:
+            pose: Car-centre pose (x, y, θ), normally the estimated one.
+            size: Side S [cells]; default ``cfg.crop_size``.
+            normalisation: Default from the config.
+
+        Returns:
+            A fresh uint8 array.
+        """
+        s = self.cfg.crop_size if size is None else int(size)
+        if s < 1:
+            raise ValueError(f"size={size!r} must be >= 1")
+        h = -0.5 * s * self.spec.cell
+        return self._sample(pose, s, s, h, h, normalisation, True)
+
+    def local_view(self, pose: ArrayLike, normalisation: str | None = None) -> NDArray[np.float32]:
+        """The local grid (§2.2) as P ``(rows, cols)``: rows to the left, columns forward.
+
+        Sizes are ``round(local_width / cell)`` × ``round(local_length / cell)``;
+        the window is centred on the car or ahead of it per ``placement``.
+        """
+        cfg, c = self.cfg, self.spec.cell
+        rows = max(1, round(cfg.local_width / c))
+        cols = max(1, round(cfg.local_length / c))
+        x0 = 0.0 if cfg.placement == "forward" else -0.5 * cols * c
+        return self._sample(pose, rows, cols, x0, -0.5 * rows * c, normalisation, False)
+
+
+# --------------------------------------------------------------------------- pipeline
+class PerceptionResult(NamedTuple):
+    """What one perception step produces (fresh arrays)."""
+
+    pose: NDArray[np.float64]
+    """Estimated car-centre pose ``[x, y, θ]`` from GNSS + IMU."""
+    crop: NDArray[np.uint8]
+    """``(1, S, S)`` egocentric crop of the probability map (observation ``grid``)."""
+    points: NDArray[np.float64]
+    """``(K, 2)`` world points of this scan's valid returns [m]."""
+    updated: bool = True
+    """False when the grid was not updated because the fix was not valid."""
+
+
+class PerceptionPipeline:
+    """GNSS + IMU + laser → pose, occupancy grid and observation crop, one call per scan.
+
+    The env and the hardware adapter both call :meth:`step` with the raw sensor
+    readings; nothing here sees the ground truth. A scan is integrated into the
+    grid only when the fix is valid (a lost fix holds a stale position that would
+    smear the map); the crop is always produced.
+
+    The global map: ``pipeline.grid.probability()`` returns the ``(ny, nx)``
+    float32 map (row = iy, y up) in O(nx·ny), about 20–60 µs for 160 × 160
+    cells, so call it when needed (e.g. for a plot or a planner every N steps),
+    not every step; ``pipeline.grid.hits`` / ``.seen`` / ``.returns`` / ``.logodds`` are the raw
+    arrays (views, no copy; do not write). ``grid.obstacle_mask()`` and
+    ``grid.clusters()`` give labelled cells and obstacles (§2.3–2.4).
+
+    Args:
+        config: The full config (lidar, vehicle footprint, GNSS, grid).
+        spec: Global grid geometry, e.g. ``GridSpec.covering(layout.bounds, config.grid)``.
+    """
+
+    def __init__(self, config: CarNavConfig, spec: GridSpec) -> None:
+        if not isinstance(config, CarNavConfig):
+            raise ValueError(f"config must be a CarNavConfig, got {config!r}")
+        self.config = config
+        self.plane = tangent_plane(config.gnss)
+        self.grid = OccupancyGrid(spec, config.grid)
+        lid = config.lidar
+        self._cos, self._sin = _beam_trig(lid)
+        self._lever = np.array([lid.mount_x, -lid.mount_y, 0.0])
+        self._limits = _scan_limits(lid, config.vehicle, None)
+        self._n = lid.n_beams
+        g = config.grid
+        self._window = (
+            0.5 * g.local_length,
+            0.5 * g.local_width,
+            0.5 * g.local_length if g.placement == "forward" else 0.0,
+        )
+        self._crop_h = -0.5 * g.crop_size * spec.cell
+        self._mode = _NORMALISATION_CODE[g.normalisation]
+
+    @property
+    def spec(self) -> GridSpec:
+        """The global grid geometry."""
+        return self.grid.spec
+
+    def reset(self, spec: GridSpec | None = None) -> None:
+        """Start a new map, optionally with a new grid geometry."""
+        if spec is None or spec == self.grid.spec:
+            self.grid.reset()
+        else:
+            self.grid = OccupancyGrid(spec, self.config.grid)
+            self._crop_h = -0.5 * self.config.grid.crop_size * spec.cell
+
+    def step(self, ranges: ArrayLike, fix: GnssFix, attitude: Attitude) -> PerceptionResult:
+        """Estimate the pose, map the scan (Eqns 3–4), update the grid, crop it.
+
+        Args:
+            ranges: ``(n_beams,)`` laser ranges [m] (no echo: ``max_range`` or +inf).
+            fix: GNSS fix of the antenna.
+            attitude: IMU roll, pitch and NED yaw [rad].
+
+        Returns:
+            :class:`PerceptionResult`.
+
+        Raises:
+            ValueError: bad ranges (NaN, negative, −inf, wrong shape), a bad fix or
+                attitude, or a fix more than 50 km from the origin.
+        """
+        r = _validate_ranges(ranges, self._n)
+        roll, pitch, yaw = _check_attitude(attitude)
+        rot_t = _rotation_tuple(roll, pitch, yaw)
+        pose = _estimate(fix, rot_t, yaw, self.config.gnss, self.plane)
+        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+        n = self._n
+        pts = np.empty((n, 2))
+        hts = np.empty(n)
+        free = np.empty((n, 2))
+        npts, nfree, bad, ox, oy = _scan_kernel(
+            r,
+            self._cos,
+            self._sin,
+            x,
+            y,
+            np.array(rot_t),
+            self._lever,
+            self._limits,
+            pts,
+            hts,
+            free,
+        )
+        if bad >= 0:
+            _raise_bad_range(r, bad)
+        points = pts[:npts]
+        grid = self.grid
+        c, s = math.cos(th), math.sin(th)
+        if fix.valid:
+            hx, hy, off = self._window
+            grid._update(
+                points, free[:nfree], np.array([ox, oy]), np.array([x, y, c, s, hx, hy, off])
+            )
+        size = self.config.grid.crop_size
+        crop = np.zeros((1, size, size), dtype=np.uint8)
+        _sample_kernel(
+            grid._counts,
+            grid.logodds,
+            grid._gp,
+            np.array([x, y, c, s, self._crop_h, self._crop_h]),
+            self._mode,
+            self.config.grid.min_seen,
+            self.config.grid.min_returns,
+            grid.scans,
+            crop,
+            _EMPTY_F32,
+        )
+        return PerceptionResult(pose, crop, points, bool(fix.valid))
+
+
+_EMPTY_F32 = np.zeros((0, 0), dtype=np.float32)
+
+__all__ = [
+    "MAX_GRID_CELLS",
+    "rotation_body_to_ned",
+    "laser_to_body",
+    "body_to_tangent",
+    "estimate_pose",
+    "ScanPoints",
+    "scan_to_world",
+    "GridSpec",
+    "Cluster",
+    "OccupancyGrid",
+    "PerceptionResult",
+    "PerceptionPipeline",
+]
