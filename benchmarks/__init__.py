@@ -1,1 +1,1 @@
-"""benchmarks: the ``carnav`` console script, baseline rollouts, training, evaluation and speed figures."""
+"""benchmarks: the ``carnav`` console script, rollouts, training, evaluation and speed figures."""

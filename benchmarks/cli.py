@@ -17,13 +17,20 @@ SUBCOMMAND_MODULES: list[str] = [
     "benchmarks.rollout",
     "benchmarks.bench",
     "benchmarks.train",
+    "benchmarks.evaluate",
     "benchmarks.detection",
+    "benchmarks.hw_cmd",
 ]
 """Modules that each add one subcommand."""
 
 BENCH_MODULES: list[str] = [
     "benchmarks.throughput",
+    "benchmarks.policy_bench",
+    "benchmarks.train",
+    "benchmarks.evaluate",
+    "benchmarks.recorder_bench",
     "benchmarks.perception_bench",
+    "benchmarks.hw_cmd",
 ]
 """Modules whose ``bench(quick)`` rows ``carnav bench`` prints."""
 

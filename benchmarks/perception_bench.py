@@ -2,9 +2,11 @@
 
 Targets (issue 3): one 361-beam scan updates the grid (free-space traversal in the
 local window included) in ≤ 100 µs median; the env's whole per-step perception
-(simulate GNSS + IMU, estimate the pose, scan to world, grid update, crop) costs
-≤ ~50 µs median at 181 beams. Scans are precomputed so only perception is timed;
-the car drives a curve through a seeded ``random`` layout with walls (default
+(simulate GNSS + IMU, estimate the pose, scan to world, grid update, obstacle
+tracking, crop) costs ≤ ~50 µs median at 181 beams. Issue 8 adds the obstacle
+tracker alone (detection clusters, association, Kalman filters) on a ``dynamic``
+layout with movers, through its public ``update``. Scans are precomputed so only
+perception is timed; the car drives a curve through a seeded ``random`` layout with walls (default
 config: 0.5 m cells, 30 m × 30 m window, 64 × 64 crop). Figures are medians of
 wall time per call on one core, numba compile excluded.
 """
@@ -18,7 +20,14 @@ from collections.abc import Callable
 import numpy as np
 
 from carnav_env.config import CarNavConfig, LidarConfig
-from carnav_env.perception import GridSpec, OccupancyGrid, PerceptionPipeline, scan_to_world
+from carnav_env.perception import (
+    GridSpec,
+    ObstacleTracker,
+    OccupancyGrid,
+    PerceptionPipeline,
+    TrackerConfig,
+    scan_to_world,
+)
 from carnav_env.scenarios import make_scenario
 from carnav_env.sensors import gnss_fix, imu_attitude, lidar_scan, tangent_plane
 
@@ -44,6 +53,32 @@ def _scene(n_beams: int, n_poses: int):
     poses = np.stack([x0 + s * (tx - x0), y0 + s * (ty - y0), th0 + 0.5 * np.sin(6.0 * s)], axis=1)
     ranges = [lidar_scan(p, geometry, cfg.lidar) for p in poses]
     return cfg, spec, poses, ranges
+
+
+def _tracker_row(n: int) -> tuple[str, float, str]:
+    """Obstacle tracker per scan on a ``dynamic`` layout (6 movers), 181 beams."""
+    cfg = CarNavConfig()
+    layout = make_scenario("dynamic", difficulty=1.0).sample(np.random.default_rng(0))
+    static = layout.geometry()
+    spec = GridSpec.covering(layout.bounds, cfg.grid)
+    x0, y0, th0 = layout.start
+    tx, ty = layout.target
+    m = 200
+    s = np.linspace(0.0, 1.0, m)
+    poses = np.stack([x0 + s * (tx - x0), y0 + s * (ty - y0), th0 + 0.5 * np.sin(6.0 * s)], 1)
+    scans = []
+    for k, pose in enumerate(poses):
+        ranges = lidar_scan(pose, layout.geometry_at(0.05 * k, static), cfg.lidar)
+        scans.append((scan_to_world(ranges, pose, cfg.lidar, cfg.vehicle), pose[2], ranges))
+    tracker = ObstacleTracker(TrackerConfig(), spec, cfg.lidar)
+
+    def update(k: int) -> None:
+        if k % m == 0:
+            tracker.reset()
+        scan, heading, ranges = scans[k % m]
+        tracker.update(scan.points, scan.origin, heading, ranges, 0.05)
+
+    return ("obstacle tracker update, 181 beams, dynamic layout", _median_us(update, n), "us")
 
 
 def bench(quick: bool) -> list[tuple[str, float, str]]:
@@ -83,7 +118,11 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
         pipe.step(ranges[k % m], fix, imu_attitude(pose, cfg.imu, rng))
 
     rows.append(
-        ("perception step, 181 beams (GNSS+IMU+pose+scan+grid+crop)", _median_us(step, n), "us")
+        (
+            "perception step, 181 beams (GNSS+IMU+pose+scan+grid+tracks+crop)",
+            _median_us(step, n),
+            "us",
+        )
     )
     noisy = dataclasses.replace(
         cfg,
@@ -119,6 +158,7 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
             "us",
         )
     )
+    rows.append(_tracker_row(n))
     plane = tangent_plane(cfg.gnss)
     rows.append(
         (

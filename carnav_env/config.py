@@ -359,6 +359,10 @@ class CarNavConfig:
     """The goal is reached when the car centre is within this distance of the target [m]."""
     boundary_walls: bool = True
     """Surround the scenario with walls (the global grid's extent)."""
+    terminate_on_goal: bool = True
+    """End the episode when the goal is reached; False lets it run on (to follow a
+    moving target), ``goal_reached`` and the ``goal`` reward then hold on every step
+    within ``goal_tolerance``."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -389,6 +393,13 @@ class CarNavConfig:
             "must be 'rk4' or 'euler'",
         )
         _positive(o, goal_tolerance=self.goal_tolerance)
+        _check(
+            isinstance(self.terminate_on_goal, bool),
+            o,
+            "terminate_on_goal",
+            self.terminate_on_goal,
+            "must be a bool",
+        )
 
     @property
     def substeps(self) -> int:

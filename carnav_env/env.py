@@ -20,7 +20,7 @@ from carnav_env import sensors
 from carnav_env.action import action_space, decode_action
 from carnav_env.config import CarNavConfig, from_dict
 from carnav_env.geometry import wrap_angle
-from carnav_env.observation import make_state, observation_space, state_bounds
+from carnav_env.observation import assemble_observation, observation_space, state_bounds
 from carnav_env.render import render_top_down
 from carnav_env.reward import reward_terms, total_reward
 from carnav_env.scenarios import Layout, Scenario, make_scenario
@@ -68,6 +68,7 @@ class CarNavEnv(gym.Env):
 
     ## Episode End
     ``terminated`` when the car centre is within ``goal_tolerance`` of the target
+    (unless ``config.terminate_on_goal`` is False, for following a moving target)
     or the footprint touches an obstacle; ``truncated`` by ``max_episode_steps``
     (1200 decisions = 60 s for ``CarNav-v0``).
 
@@ -231,7 +232,7 @@ class CarNavEnv(gym.Env):
         )
         self._prev_action = act
         reward = total_reward(terms, cfg.reward)
-        terminated = self._collision or self._goal
+        terminated = self._collision or (self._goal and cfg.terminate_on_goal)
         return obs, reward, terminated, False, self._info(terms)
 
     def render(self) -> np.ndarray | None:
@@ -263,25 +264,22 @@ class CarNavEnv(gym.Env):
         result = self.perception.step(ranges, fix, attitude)
         self._estimated_pose = result.pose
         self.last_scan_points = result.points
-        ex, ey, eth = (float(v) for v in result.pose)
-        dx, dy = self._target[0] - ex, self._target[1] - ey
-        c, s = math.cos(eth), math.sin(eth)
-        goal_body = (c * dx + s * dy, -s * dx + c * dy)
-        yaw_rate = self._speed / cfg.vehicle.wheelbase * math.sin(self._steer)
-        goal_velocity = (0.0, 0.0)
-        if self._dynamic:
-            vx, vy = self.layout.target_velocity_at(self._sim_time)
-            goal_velocity = (c * vx + s * vy, -s * vx + c * vy)
-        state = make_state(
-            goal_body,
+        target_velocity = (
+            self.layout.target_velocity_at(self._sim_time) if self._dynamic else (0.0, 0.0)
+        )
+        return assemble_observation(
+            ranges,
+            result.pose,
+            result.crop,
+            self._target,
             self._speed,
             self._steer,
-            yaw_rate,
+            cfg,
             self._state_low,
             self._state_high,
-            goal_velocity,
+            target_velocity,
+            result.obstacles,
         )
-        return {"scan": ranges, "grid": result.crop, "state": state}
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
         return {

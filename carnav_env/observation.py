@@ -1,6 +1,6 @@
-"""Observation parts of ``CarNav-v0``: the ``state`` vector layout and the Dict space.
+"""Observation parts of ``CarNav-v0``: the ``state`` and ``obstacles`` layouts and the Dict space.
 
-The observation is a ``gymnasium.spaces.Dict`` with three keys:
+The observation is a ``gymnasium.spaces.Dict`` with four keys:
 
 ``scan``
     float32 ranges [m], one per beam, beam 0 at −fov/2 (right), counter-clockwise.
@@ -14,6 +14,17 @@ The observation is a ``gymnasium.spaces.Dict`` with three keys:
     rows run to the left: shown with ``origin="lower"`` it is a heading-up map.
 ``state``
     float32 vector, fields in :data:`STATE_FIELDS` order (see their docs there).
+``obstacles``
+    float32 ``(OBSTACLE_SLOTS · 6,)``, i.e. ``OBSTACLE_SLOTS`` rows of 6 flattened
+    row-major (SB3 wants 1-D vectors; :func:`obstacle_rows` gives the ``(K, 6)`` view):
+    the obstacles the perception tracks across scans
+    (:class:`carnav_env.perception.ObstacleTracker`, issue 8), nearest first, one row
+    per track, columns in :data:`OBSTACLE_FIELDS` order: centre ``x`` (forward) and ``y``
+    (left) in the body frame of the *estimated* car centre [m], velocity over ground
+    ``vx``, ``vy`` in the same body axes [m/s] (the v_obs of ALGORITHMS §3.1, like
+    ``goal_vx``/``goal_vy`` for the target), a ``radius`` that covers the seen outline
+    [m], and ``valid`` (1 for a confirmed track, 0 for an empty row, whose other
+    entries are 0). Built from the same scans as ``grid``, never from ground truth.
 """
 
 from __future__ import annotations
@@ -49,6 +60,61 @@ MAX_GOAL_SPEED = 10.0
 """Target velocity components are clipped to this [m/s]."""
 
 
+OBSTACLE_FIELDS: tuple[str, ...] = (
+    "x",  # track centre along the body x axis (forward), estimated [m]
+    "y",  # track centre along the body y axis (left), estimated [m]
+    "vx",  # track velocity over ground along the body x axis [m/s]
+    "vy",  # track velocity over ground along the body y axis [m/s]
+    "radius",  # radius of a disc about the centre that covers the seen outline [m]
+    "valid",  # 1: a confirmed track; 0: an empty row (all entries 0)
+)
+"""Names of the ``obstacles`` columns, in order."""
+
+OBSTACLE_INDEX: dict[str, int] = {name: i for i, name in enumerate(OBSTACLE_FIELDS)}
+"""Column of each ``obstacles`` entry by name."""
+
+OBSTACLE_SLOTS = 8
+"""Rows of the ``obstacles`` observation: the nearest confirmed tracks."""
+
+MAX_OBSTACLE_DISTANCE = 100.0
+"""Obstacle coordinates are clipped to this [m]."""
+
+MAX_OBSTACLE_SPEED = 10.0
+"""Obstacle velocity components are clipped to this [m/s]."""
+
+MAX_OBSTACLE_RADIUS = 10.0
+"""Obstacle radii are clipped to this [m]."""
+
+
+def obstacle_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """Finite lower and upper bounds ``(OBSTACLE_SLOTS · 6,)`` of the ``obstacles`` vector."""
+    row = np.array(
+        [
+            MAX_OBSTACLE_DISTANCE,
+            MAX_OBSTACLE_DISTANCE,
+            MAX_OBSTACLE_SPEED,
+            MAX_OBSTACLE_SPEED,
+            MAX_OBSTACLE_RADIUS,
+            1.0,
+        ],
+        dtype=np.float32,
+    )
+    high = np.tile(row, (OBSTACLE_SLOTS, 1))
+    low = -high
+    low[:, OBSTACLE_INDEX["radius"]] = 0.0
+    low[:, OBSTACLE_INDEX["valid"]] = 0.0
+    return low.reshape(-1), high.reshape(-1)
+
+
+def obstacle_rows(obstacles: np.ndarray) -> np.ndarray:
+    """The ``(..., OBSTACLE_SLOTS, 6)`` row view of (batched) ``obstacles`` vectors."""
+    arr = np.asarray(obstacles)
+    n = OBSTACLE_SLOTS * len(OBSTACLE_FIELDS)
+    if arr.shape[-1:] != (n,):
+        raise ValueError(f"obstacles must end in a dimension of {n}, got shape {arr.shape}")
+    return arr.reshape(*arr.shape[:-1], OBSTACLE_SLOTS, len(OBSTACLE_FIELDS))
+
+
 def state_bounds(config: CarNavConfig) -> tuple[np.ndarray, np.ndarray]:
     """Finite lower and upper bounds of the ``state`` vector."""
     v = config.vehicle
@@ -77,6 +143,7 @@ def observation_space(config: CarNavConfig) -> spaces.Dict:
     """The Dict observation space for a given config."""
     s = config.grid.crop_size
     low, high = state_bounds(config)
+    obs_low, obs_high = obstacle_bounds()
     return spaces.Dict(
         {
             "scan": spaces.Box(
@@ -84,6 +151,7 @@ def observation_space(config: CarNavConfig) -> spaces.Dict:
             ),
             "grid": spaces.Box(0, 255, (1, s, s), dtype=np.uint8),
             "state": spaces.Box(low, high, dtype=np.float32),
+            "obstacles": spaces.Box(obs_low, obs_high, dtype=np.float32),
         }
     )
 
@@ -118,3 +186,62 @@ def make_state(
     out = np.array([gx, gy, d, s, c, speed, steer, yaw_rate, vx, vy], dtype=np.float32)
     np.clip(out, low, high, out=out)
     return out
+
+
+def goal_in_body_frame(
+    pose: np.ndarray, target: tuple[float, float] | np.ndarray
+) -> tuple[float, float]:
+    """Target position in the body frame (x forward, y left) of ``pose`` = (x, y, θ) [m]."""
+    ex, ey, th = float(pose[0]), float(pose[1]), float(pose[2])
+    dx, dy = float(target[0]) - ex, float(target[1]) - ey
+    c, s = math.cos(th), math.sin(th)
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def assemble_observation(
+    ranges: np.ndarray,
+    estimated_pose: np.ndarray,
+    crop: np.ndarray,
+    target: tuple[float, float] | np.ndarray,
+    speed: float,
+    steer: float,
+    config: CarNavConfig,
+    low: np.ndarray,
+    high: np.ndarray,
+    target_velocity: tuple[float, float] | np.ndarray = (0.0, 0.0),
+    obstacles: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """The observation dict, from the scan and the perception's pose estimate and crop.
+
+    The env and the hardware adapter both build their observation here, so a
+    policy sees the same thing in simulation and on the vehicle.
+
+    Args:
+        ranges: Laser ranges [m] (float32, env beam order).
+        estimated_pose: Pose (x, y, θ) estimated from GNSS + IMU.
+        crop: ``(1, S, S)`` uint8 grid crop from the perception (returned as is).
+        target: Target position in the world frame [m].
+        speed: Front-axle speed u1 of the last decision [m/s].
+        steer: Steering angle φ [rad].
+        config: The env config.
+        low: Lower ``state`` bounds (:func:`state_bounds`).
+        high: Upper ``state`` bounds.
+        target_velocity: Target velocity over ground in the world frame [m/s].
+        obstacles: The perception's flattened tracked obstacles
+            (``PerceptionResult.obstacles``, returned as is); ``None`` gives empty rows.
+    """
+    if obstacles is None:
+        obstacles = np.zeros(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
+    th = float(estimated_pose[2])
+    c, s = math.cos(th), math.sin(th)
+    vx, vy = float(target_velocity[0]), float(target_velocity[1])
+    state = make_state(
+        goal_in_body_frame(estimated_pose, target),
+        speed,
+        steer,
+        speed / config.vehicle.wheelbase * math.sin(steer),
+        low,
+        high,
+        (c * vx + s * vy, -s * vx + c * vy),
+    )
+    return {"scan": ranges, "grid": crop, "state": state, "obstacles": obstacles}

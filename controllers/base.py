@@ -38,8 +38,10 @@ report for recording: nothing may feed it back into a decision. Use :func:`diagn
 to read it from any policy (SB3 models have none).
 
 **Factory.** :func:`make_policy` builds a policy by name (``potential-field``: the reference
-controller with the §6 remedies, ``potential-field-paper``: as published, ``random``, or
-anything added with :func:`register_policy`) or loads a trained model from a path.
+controller with the §6 remedies, ``potential-field-paper``: as published,
+``potential-field-dynamic``: with tracked obstacles and Ge & Cui's relative velocities
+(issue 8), ``random``, or anything added with :func:`register_policy`) or loads a trained
+model from a path.
 """
 
 from __future__ import annotations
@@ -177,12 +179,19 @@ def _make_potential_field_paper(env_config: CarNavConfig, **kw: Any) -> Policy:
     return PotentialFieldPolicy(env_config, PotentialFieldConfig.paper(**kw))
 
 
+def _make_potential_field_dynamic(env_config: CarNavConfig, **kw: Any) -> Policy:
+    from controllers.reference import PotentialFieldConfig, PotentialFieldPolicy
+
+    return PotentialFieldPolicy(env_config, PotentialFieldConfig.dynamic(**kw))
+
+
 def _make_random(env_config: CarNavConfig, **kw: Any) -> Policy:
     return RandomPolicy(**kw)
 
 
 register_policy("potential-field", _make_potential_field)
 register_policy("potential-field-paper", _make_potential_field_paper)
+register_policy("potential-field-dynamic", _make_potential_field_dynamic)
 register_policy("random", _make_random)
 
 

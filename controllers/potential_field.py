@@ -26,7 +26,9 @@ Implements ALGORITHMS.md §3 (and the grid obstacles of §2.4 B) as pure functio
 * §6.4 (GNRON) — :func:`goal_fade`: the force of the potential ``min(1, ρ_g/R)^k·U_rep``,
   which vanishes at the goal.
 
-Obstacles are static (``v_obs = 0``) and the target is fixed unless ``v_tar`` is given.
+Obstacles are static (``v_obs = 0``) unless :func:`cluster_repulsion` gets per-cluster
+velocities (tracked movers, issue 8: then every term uses the relative velocity
+``v − v_obs`` of §3.1), and the target is fixed unless ``v_tar`` is given.
 Everything is frame-agnostic: the forces are rotation-equivariant, so the policy evaluates
 them in the body frame of the estimated car centre.
 
@@ -414,7 +416,8 @@ def _cluster_kernel(
     cells,
     labels,
     n_clusters,
-    clear_off,
+    clear_offs,
+    obstacle_velocities,
     eta,
     rho_0,
     a_max,
@@ -451,11 +454,11 @@ def _cluster_kernel(
             gx, gy, gu, s = _disc_force(
                 px,
                 py,
-                velocities[q, 0],
-                velocities[q, 1],
+                velocities[q, 0] - obstacle_velocities[k, 0],
+                velocities[q, 1] - obstacle_velocities[k, 1],
                 cells[i, 0],
                 cells[i, 1],
-                clear_off,
+                clear_offs[k],
                 eta,
                 rho_0,
                 a_max,
@@ -463,6 +466,15 @@ def _cluster_kernel(
                 f_max,
                 v_switch[q],
             )
+            if s == STATUS_EMERGENCY and (
+                obstacle_velocities[k, 0] != 0.0 or obstacle_velocities[k, 1] != 0.0
+            ):
+                # Braking cancels only the car's own closing speed: against a mover that
+                # closes in by itself it would not help (and keeps the car in its way).
+                nx = cells[i, 0] - px
+                ny = cells[i, 1] - py
+                if velocities[q, 0] * nx + velocities[q, 1] * ny <= 0.0:
+                    s = STATUS_ACTIVE
             fx += gx
             fy += gy
             u += gu
@@ -472,6 +484,34 @@ def _cluster_kernel(
         forces[q, 1] = fy
         potentials[q] = u
         status[q] = st
+
+
+def _cluster_properties(
+    n_clusters: int,
+    cell_radius: float,
+    cluster_radii: ArrayLike | None,
+    cluster_velocities: ArrayLike | None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-cluster radii ``(C,)`` and velocities ``(C, 2)``, C ≥ the labels' count."""
+    if cluster_radii is None:
+        n = n_clusters if cluster_velocities is None else max(n_clusters, len(cluster_velocities))
+        radii = np.full(n, float(cell_radius))
+    else:
+        radii = np.ascontiguousarray(cluster_radii, dtype=np.float64).reshape(-1)
+        if not (np.all(np.isfinite(radii)) and np.all(radii >= 0.0)):
+            raise ValueError(f"cluster_radii must be finite and >= 0, got {cluster_radii!r}")
+    if cluster_velocities is None:
+        velocities = np.zeros((radii.shape[0], 2))
+    else:
+        velocities = np.ascontiguousarray(cluster_velocities, dtype=np.float64).reshape(-1, 2)
+        if not np.all(np.isfinite(velocities)):
+            raise ValueError(f"cluster_velocities must be finite, got {cluster_velocities!r}")
+    if radii.shape[0] < n_clusters or velocities.shape[0] != radii.shape[0]:
+        raise ValueError(
+            f"cluster_radii ({radii.shape[0]}) and cluster_velocities ({velocities.shape[0]}) "
+            f"need one row per cluster (labels reach {n_clusters})"
+        )
+    return radii, velocities
 
 
 def cluster_repulsion(
@@ -488,8 +528,15 @@ def cluster_repulsion(
     eps: float = 0.05,
     f_max: float = math.inf,
     v_switch: ArrayLike = 0.0,
+    cluster_radii: ArrayLike | None = None,
+    cluster_velocities: ArrayLike | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int8]]:
     """Summed repulsion of obstacle clusters on each of several points (§2.4 B, Eqn 10).
+
+    A cluster may carry its own disc radius (a tracked obstacle as one "cell" at its
+    centre) and a velocity v_obs: it then repels with the relative velocity
+    ``v − v_obs`` everywhere in Eqns 9–10 (``v_RO = (v − v_obs)ᵀ n_RO``, ρ_m, F_rep1,
+    F_rep2; ALGORITHMS §3.1), which is Ge & Cui's moving-obstacle field.
 
     For every point and every cluster, the cluster's nearest cell (by centre distance) is
     a disc of radius ``cell_radius``; its force (:func:`repulsive_force`) is summed over
@@ -508,6 +555,10 @@ def cluster_repulsion(
         eps: Floor on ``ρ_s − ρ_m`` [m].
         f_max: Cap on each cluster's force magnitude.
         v_switch: Switch threshold on v_RO per point (scalar or ``(P,)``, ≤ 0) [m/s].
+        cluster_radii: ``(n_clusters,)`` disc radius of each cluster's cells [m];
+            ``None``: ``cell_radius`` for every cluster.
+        cluster_velocities: ``(n_clusters, 2)`` obstacle velocity v_obs of each cluster,
+            in the frame of ``velocities`` [m/s]; ``None``: static obstacles.
 
     Returns:
         ``(P, 2)`` summed forces, ``(P,)`` summed potentials U_rep (Eqn 9; ``η(1/ε − 1/ρ_0)``
@@ -531,6 +582,7 @@ def cluster_repulsion(
     n_clusters = int(lab.max()) + 1 if lab.size else 0
     if lab.size and lab.min() < 0:
         raise ValueError(f"labels must be >= 0, got min {lab.min()}")
+    radii, obs_vel = _cluster_properties(n_clusters, cell_radius, cluster_radii, cluster_velocities)
     forces = np.zeros_like(pts)
     potentials = np.zeros(pts.shape[0])
     status = np.zeros(pts.shape[0], dtype=np.int8)
@@ -540,8 +592,9 @@ def cluster_repulsion(
         vs,
         cel,
         lab,
-        n_clusters,
-        cell_radius + body_radius,
+        radii.shape[0],
+        radii + body_radius,
+        obs_vel,
         eta,
         rho_0,
         a_max,

@@ -9,7 +9,8 @@
 2. Forces (§3, §4.2): attraction (Eqns 5–8) on the front-axle midpoint only, repulsion
    (Eqns 9–10) on the front- and rear-axle midpoints, with the velocities of the last
    speed ``state["speed"]`` and the steering angle ``state["steer"]`` (§4.7 step 1); the
-   target velocity ``v_tar`` is ``(state["goal_vx"], state["goal_vy"])`` (0 when fixed).
+   target velocity ``v_tar`` is ``(state["goal_vx"], state["goal_vy"])`` with
+   ``use_velocities``, else 0 (a fixed target).
 3. Virtual work (Eqns 14–15), desired velocities (Eqn 16), driving law (Eqn 13), speed
    limit and emergency brake (§3.5).
 4. ∇F (Eqn 18): analytic for the attraction, central differences (step c/4) for the
@@ -41,6 +42,19 @@ paper's controller as published):
   rotated by ``escape_angle`` to the side where the repulsion already deflects the car from
   the attraction (right if undecided); that side is kept for the whole escape.
 
+**Moving obstacles and targets** (issue 8; off by default, so the static behaviour above
+is unchanged): with ``use_velocities`` the field uses Ge & Cui's relative velocities
+(§3.1): each crop cluster takes v_obs from the tracked obstacle of the observation's
+``obstacles`` that matches it (a track whose disc comes within one cell of the cluster),
+so ``v_RO = (v − v_obs)ᵀ n_RO`` in ρ_m, F_rep1 and F_rep2, and the attraction uses the
+target's velocity ``v_tar = (goal_vx, goal_vy)`` plus, with ``target_feedforward``, the
+uniform force ``v_tar/k_f1`` (Eqn 16 then asks for v_tar plus the field's correction:
+Bemporad's planner solved in the target's frame). With ``track_obstacles`` the tracked
+discs repel as obstacles of their own: a track that matches no cluster (a mover the
+hits/seen map has not accumulated: freshly occupied cells stay below τ) and a moving track
+(speed ≥ ``moving_speed``) in place of the clusters it matches (their cells lag behind it).
+:meth:`PotentialFieldConfig.dynamic` switches both on.
+
 **State** (SB3's ``state``): float64 ``(n, len(MEMORY_FIELDS))``, one row per observation,
 columns :data:`MEMORY_FIELDS`; ``None`` or a true ``episode_start`` resets a row.
 """
@@ -56,7 +70,14 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from carnav_env.config import CarNavConfig
-from carnav_env.observation import STATE_FIELDS, STATE_INDEX
+from carnav_env.observation import (
+    OBSTACLE_FIELDS,
+    OBSTACLE_INDEX,
+    OBSTACLE_SLOTS,
+    STATE_FIELDS,
+    STATE_INDEX,
+    obstacle_rows,
+)
 from controllers.base import Observation, batch_size, episode_starts
 from controllers.local_planner import (
     brake,
@@ -89,7 +110,14 @@ MEMORY_FIELDS: tuple[str, ...] = (
 
 _M = {name: i for i, name in enumerate(MEMORY_FIELDS)}
 _EIGHT = np.ones((3, 3), dtype=bool)
-_MAY_BE_ZERO = ("alpha_v", "k_f2", "switch_hysteresis", "speed_filter_time", "goal_fade_radius")
+_MAY_BE_ZERO = (
+    "alpha_v",
+    "k_f2",
+    "switch_hysteresis",
+    "speed_filter_time",
+    "goal_fade_radius",
+    "moving_speed",
+)
 
 
 @dataclass(frozen=True)
@@ -157,6 +185,18 @@ class PotentialFieldConfig:
     """Duration of an escape [s]."""
     escape_angle: float = math.radians(60.0)
     """Rotation of the goal direction during an escape [rad], in (0, π)."""
+    use_velocities: bool = False
+    """Ge & Cui's relative velocities (§3.1, issue 8): v_obs of the matching tracked
+    obstacle in each cluster's repulsion and v_tar = (goal_vx, goal_vy) in the
+    attraction; off: static obstacles and a fixed target (the behaviour without it)."""
+    track_obstacles: bool = False
+    """Tracked obstacles (observation ``obstacles``) repel as discs: those no crop cluster
+    matches, and moving ones (≥ ``moving_speed``) in place of the clusters they match."""
+    moving_speed: float = 0.3
+    """A track at least this fast is moving [m/s] (static ones are ~0.05 m/s)."""
+    target_feedforward: bool = True
+    """With ``use_velocities``: add the uniform force ``v_tar/k_f1`` on the front point, so
+    the car follows a moving target instead of trailing it by ``v_tar/(2α_p k_f1)``."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -178,6 +218,11 @@ class PotentialFieldConfig:
                 raise ValueError(f"{o}.{name}={getattr(self, name)!r} is invalid: must be >= 1")
         if not self.escape_angle < math.pi:
             raise ValueError(f"{o}.escape_angle={self.escape_angle!r} is invalid: must be < π")
+
+    @classmethod
+    def dynamic(cls, **overrides: Any) -> PotentialFieldConfig:
+        """The default controller with tracked obstacles and relative velocities on."""
+        return replace(cls(use_velocities=True, track_obstacles=True), **overrides)
 
     @classmethod
     def paper(cls, **overrides: Any) -> PotentialFieldConfig:
@@ -272,8 +317,84 @@ class PotentialFieldPolicy:
         near = x * x + y * y <= self._reach * self._reach
         return np.column_stack((x[near], y[near])), lab[rows[near], cols[near]].astype(np.int64) - 1
 
+    def moving_obstacles(
+        self, cells: NDArray[np.float64], labels: NDArray[np.int64], obstacles: NDArray
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+        """Crop clusters and tracked obstacles combined (see the module docstring).
+
+        A valid track *matches* every cluster with a cell within its radius plus one grid
+        cell of its centre; a cluster takes the velocity of its nearest matching track
+        (``use_velocities``, else 0). With ``track_obstacles`` a track becomes a cluster of
+        its own — one "cell" at its centre with its radius — when it matches nothing or
+        moves (≥ ``moving_speed``); a moving track's matched clusters are dropped. Tracks
+        beyond reach (ρ_0 plus the braking distance at the closing speed) are ignored.
+
+        Args:
+            cells: ``(K, 2)`` body-frame cell centres (:meth:`obstacle_cells`).
+            labels: ``(K,)`` their cluster indices.
+            obstacles: The observation's ``obstacles`` (flat or ``(OBSTACLE_SLOTS, 6)``).
+
+        Returns:
+            ``(cells, labels, radii, velocities)`` for :func:`cluster_repulsion`: cells and
+            labels (clusters may be missing), ``(C,)`` radius and ``(C, 2)`` v_obs per label.
+        """
+        cfg, veh = self.config, self.env_config.vehicle
+        cell = self.env_config.grid.cell
+        rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
+        rows = rows[rows[:, OBSTACLE_INDEX["valid"]] > 0.5]
+        n_lab = int(labels.max()) + 1 if labels.size else 0
+        radii = [0.5 * cell] * n_lab
+        velocities = [(0.0, 0.0)] * n_lab
+        nearest = np.full(n_lab, np.inf)
+        drop = np.zeros(n_lab, dtype=bool)
+        disc_cells, disc_radii, disc_velocities = [], [], []
+        for x, y, vx, vy, radius, _valid in rows:
+            speed = math.hypot(vx, vy)
+            v_obs = (vx, vy) if cfg.use_velocities else (0.0, 0.0)
+            d = np.hypot(cells[:, 0] - x, cells[:, 1] - y)
+            near = d <= radius + cell
+            matched = np.unique(labels[near])
+            for k in matched:
+                dk = d[near][labels[near] == k].min()
+                if dk < nearest[k]:
+                    nearest[k] = dk
+                    velocities[k] = v_obs
+            if not cfg.track_obstacles:
+                continue
+            moving = speed >= cfg.moving_speed
+            if moving:
+                drop[matched] = True
+            closing = veh.max_speed + (speed if cfg.use_velocities else 0.0)
+            reach = (
+                cfg.rho_0
+                + closing**2 / (2.0 * cfg.a_max)
+                + radius
+                + veh.body_radius
+                + 0.5 * veh.wheelbase
+                + 2.0 * self._h
+            )
+            if (moving or matched.size == 0) and math.hypot(x, y) <= reach:
+                disc_cells.append((x, y))
+                disc_radii.append(radius)
+                disc_velocities.append(v_obs)
+        keep = ~drop[labels]
+        cells, labels = cells[keep], labels[keep]
+        if disc_cells:
+            cells = np.vstack([cells, np.array(disc_cells)])
+            labels = np.concatenate([labels, n_lab + np.arange(len(disc_cells))])
+        return (
+            cells,
+            labels,
+            np.array(radii + disc_radii, dtype=np.float64),
+            np.array(velocities + disc_velocities, dtype=np.float64).reshape(-1, 2),
+        )
+
     def decide(
-        self, crop: NDArray, state: NDArray, memory: NDArray[np.float64]
+        self,
+        crop: NDArray,
+        state: NDArray,
+        memory: NDArray[np.float64],
+        obstacles: NDArray | None = None,
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], dict[str, Any]]:
         """One control step (§4.7) for one observation.
 
@@ -281,6 +402,8 @@ class PotentialFieldPolicy:
             crop: The observation's ``grid`` entry, ``(1, S, S)``.
             state: The observation's ``state`` vector (:data:`STATE_FIELDS`).
             memory: This episode's memory row (:data:`MEMORY_FIELDS`).
+            obstacles: The observation's ``obstacles`` (flat or ``(K, 6)`` rows), used with
+                ``use_velocities`` / ``track_obstacles``; ``None``: no tracks.
 
         Returns:
             ``(action (2,) float32, new memory row, diagnostics dict)``.
@@ -297,7 +420,7 @@ class PotentialFieldPolicy:
         vr = (u1_field * math.cos(phi), 0.0)
 
         # 2. Repulsion at the nominal points and the stencil (§2.4 B, Eqn 10, §6.4).
-        rep, status = self._repulsion(crop, mem, vf, vr, goal)
+        rep, status = self._repulsion(crop, mem, vf, vr, goal, obstacles)
         emergency = bool(status[0] == STATUS_EMERGENCY or status[5] == STATUS_EMERGENCY)
         if cfg.switch_hysteresis > 0:
             mem[_M["latch_front"]] = float(status[0] != STATUS_OFF)
@@ -305,13 +428,18 @@ class PotentialFieldPolicy:
 
         # 3. Attraction on the front point (Eqns 5–8), towards the escape sub-goal if trapped.
         att = dict(alpha_p=cfg.alpha_p, alpha_v=cfg.alpha_v, m_exp=cfg.m_exp, n_exp=cfg.n_exp)
-        v_tar = (float(state[STATE_INDEX["goal_vx"]]), float(state[STATE_INDEX["goal_vy"]]))
+        v_tar = (0.0, 0.0)
+        if cfg.use_velocities:
+            v_tar = (float(state[STATE_INDEX["goal_vx"]]), float(state[STATE_INDEX["goal_vy"]]))
         f_att = attractive_force(self._front, vf, goal, v_tar, **att)
         if cfg.trap_detection:
             distance = float(state[STATE_INDEX["goal_distance"]])
             if self._update_trap(mem, distance, rep[0] + rep[5], f_att, dt):
                 goal = _rotate(goal, mem[_M["escape_side"]] * cfg.escape_angle)
                 f_att = attractive_force(self._front, vf, goal, v_tar, **att)
+
+        if cfg.use_velocities and cfg.target_feedforward:
+            f_att = f_att + np.array(v_tar) / cfg.k_f1  # the target's velocity, fed forward
 
         # 4. Virtual work, desired velocities, driving law (Eqns 13–16).
         rep_f, rep_r = rep[0], rep[5]
@@ -375,6 +503,7 @@ class PotentialFieldPolicy:
         vf: tuple[float, float],
         vr: tuple[float, float],
         goal: tuple[float, float],
+        obstacles: NDArray | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
         cfg, veh = self.config, self.env_config.vehicle
         vel = np.empty((10, 2))
@@ -385,6 +514,10 @@ class PotentialFieldPolicy:
         if mem[_M["latch_rear"]] > 0:
             v_switch[5:] = -cfg.switch_hysteresis
         cells, labels = self.obstacle_cells(crop)
+        extra: dict[str, NDArray[np.float64]] = {}
+        if (cfg.use_velocities or cfg.track_obstacles) and obstacles is not None:
+            cells, labels, radii, velocities = self.moving_obstacles(cells, labels, obstacles)
+            extra = {"cluster_radii": radii, "cluster_velocities": velocities}
         rep, pot, status = cluster_repulsion(
             self._points,
             vel,
@@ -398,6 +531,7 @@ class PotentialFieldPolicy:
             eps=cfg.clearance_floor,
             f_max=cfg.max_repulsion,
             v_switch=v_switch,
+            **extra,
         )
         if cfg.goal_fade_radius > 0:
             rep = goal_fade(
@@ -433,6 +567,25 @@ class PotentialFieldPolicy:
             mem[_M["stall_time"]] = 0.0
             mem[_M["best_distance"]] = goal_distance
         return bool(mem[_M["escape_time"]] > 0.0)
+
+    def _obstacle_rows(self, observation: Observation, n: int) -> NDArray[np.float64] | None:
+        """``(n, OBSTACLE_SLOTS, 6)`` tracks when the config uses them, else ``None``."""
+        cfg = self.config
+        if not (cfg.use_velocities or cfg.track_obstacles):
+            return None
+        if "obstacles" not in observation:
+            raise ValueError(
+                "use_velocities / track_obstacles need the observation's 'obstacles'; "
+                f"keys: {sorted(observation)}"
+            )
+        flat = np.asarray(observation["obstacles"], dtype=np.float64)
+        width = OBSTACLE_SLOTS * len(OBSTACLE_FIELDS)
+        if flat.size != n * width or not np.all(np.isfinite(flat)):
+            raise ValueError(
+                f"observation['obstacles'] must be finite with {width} entries per row, "
+                f"got shape {flat.shape}"
+            )
+        return obstacle_rows(flat.reshape(n, width))
 
     def predict(
         self,
@@ -476,6 +629,7 @@ class PotentialFieldPolicy:
                 f"observation['state'] must be finite with {len(STATE_FIELDS)} entries per "
                 f"row, got {observation['state']!r}"
             )
+        tracks = self._obstacle_rows(observation, n)
         if state is None:
             memory = fresh_memory(n)
         else:
@@ -486,7 +640,8 @@ class PotentialFieldPolicy:
         memory[starts] = fresh_memory(int(starts.sum()))
         actions = np.empty((n, 2), dtype=np.float32)
         for i in range(n):
-            actions[i], memory[i], diagnostics = self.decide(grids[i], states[i], memory[i])
+            rows = None if tracks is None else tracks[i]
+            actions[i], memory[i], diagnostics = self.decide(grids[i], states[i], memory[i], rows)
             if i == 0:
                 self.last_diagnostics = diagnostics
         return (actions[0] if single else actions), memory

@@ -515,12 +515,16 @@ def test_spawn_without_display_warns_and_still_saves(tmp_path, monkeypatch):
         open_recorder(None, spawn=True)
 
 
-def test_buffered_steps_reach_the_file_after_flush_interval(tmp_path):
+def test_buffered_steps_reach_the_file_after_flush_interval(tmp_path, monkeypatch):
     """What a hard kill can lose is bounded by batch_steps and flush_interval_s."""
+    import carnav_env.viz as viz
+
+    clock = iter(range(10**6))  # a monotonic clock that advances 1 s per reading
+    monkeypatch.setattr(viz.time, "monotonic", lambda: float(next(clock)))
     slow, fast = tmp_path / "slow.rrd", tmp_path / "fast.rrd"
     recs = [
         open_recorder(slow, config=RecorderConfig(flush_interval_s=3600.0)),
-        open_recorder(fast, config=RecorderConfig(flush_interval_s=1e-6)),
+        open_recorder(fast, config=RecorderConfig(flush_interval_s=0.5)),
     ]
     for rec in recs:
         rec.begin_episode(LAYOUT, CFG)

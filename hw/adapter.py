@@ -1,0 +1,438 @@
+"""RealTimeAdapter: sensors → the env's observation → policy → safety → actuators (PROTOCOLS §7).
+
+Every tick ``k`` at time ``t_k`` (:meth:`RealTimeAdapter.step`):
+
+1. snapshot the latest samples of every driver and read the actuator feedback;
+2. freshness and validity checks (:class:`hw.safety.FreshnessMonitor`);
+3. build the observation exactly as the env does (:class:`hw.observation.ObservationBuilder`:
+   the same :class:`carnav_env.perception.PerceptionPipeline`, the same ``state``);
+   a scan is integrated into the grid only once, and only with a valid fix;
+4. advance the latched state machine; only in ACTIVE is ``policy.predict`` called,
+   and a NaN/inf/ill-shaped action or an exception latches a fault in the same tick;
+5. turn the normalised action into drive commands with the env's limits —
+   ``u1 = a₀·v_max``, ``φ̇ = a₁·φ̇_max`` integrated into the steering-position command
+   ``φ_k = φ_{k−1} + φ̇·dt`` — and condition them (saturation, rate limits, speed cap
+   while GNSS-degraded; a ramp to zero while STOPPING);
+6. write the command, toggle the heartbeat (not in FAULT), log the tick.
+
+:meth:`RealTimeAdapter.run` calls ``step`` on absolute deadlines (``next += dt`` on
+the injectable clock), never drifting, and counts overruns; too many in a row
+stop the vehicle. Tests drive ``step`` directly on a manual clock.
+
+While the fix is lost the position is dead-reckoned from the last estimate with
+the measured speed and steering and the IMU heading, and handed to the perception
+as a not-valid fix (the grid is not updated, the pose keeps moving).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from carnav_env.perception import GridSpec
+from carnav_env.sensors import (
+    Attitude,
+    GnssFix,
+    antenna_position,
+    tangent_plane,
+    yaw_to_heading,
+)
+from hw.clock import Clock
+from hw.config import HwConfig
+from hw.drivers.actuators import ActuatorBackend
+from hw.drivers.base import LatestSlot
+from hw.observation import ObservationBuilder, Observed, to_attitude, to_gnss_fix
+from hw.safety import (
+    Command,
+    CommandConditioner,
+    FreshnessMonitor,
+    Health,
+    Heartbeat,
+    Issue,
+    SafetyState,
+    SafetyStateMachine,
+    SensorSnapshot,
+)
+from hw.types import Imu, InsStatus, LaserScan, NavSatFix
+
+
+@dataclass
+class SensorHub:
+    """The latest-value slots the adapter reads (one per input)."""
+
+    scan: LatestSlot[LaserScan]
+    imu: LatestSlot[Imu]
+    fix: LatestSlot[NavSatFix]
+    ins: LatestSlot[InsStatus] | None = None
+
+    def snapshot(self, feedback=None) -> SensorSnapshot:
+        """The newest sample of every slot."""
+        return SensorSnapshot(
+            scan=self.scan.latest(),
+            imu=self.imu.latest(),
+            fix=self.fix.latest(),
+            ins=None if self.ins is None else self.ins.latest(),
+            feedback=feedback,
+        )
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """What happened in one tick (also logged as JSON to the raw log's ``tick`` channel)."""
+
+    k: int
+    t: float
+    state: SafetyState
+    command: Command
+    volts: tuple[float, float] | None
+    action: tuple[float, float] | None
+    issues: tuple[Issue, ...]
+    estimated_pose: tuple[float, float, float] | None
+    distance_to_goal: float | None
+    goal_reached: bool
+    gnss_degraded: bool
+    heartbeat: bool
+    overrun: bool
+
+    def to_json(self) -> str:
+        """Compact JSON of the record."""
+        return json.dumps(
+            {
+                "k": self.k,
+                "t": round(self.t, 6),
+                "state": self.state.value,
+                "steer": self.command.steer,
+                "speed": self.command.speed,
+                "volts": self.volts,
+                "action": self.action,
+                "issues": [str(i) for i in self.issues],
+                "pose": self.estimated_pose,
+                "dist": self.distance_to_goal,
+                "goal": self.goal_reached,
+                "degraded": self.gnss_degraded,
+                "hb": self.heartbeat,
+                "overrun": self.overrun,
+            },
+            separators=(",", ":"),
+        )
+
+
+class RealTimeAdapter:
+    """The fixed-rate control loop of the vehicle (see the module docstring).
+
+    Args:
+        config: Hardware config; ``config.env`` is the policy's env config.
+        policy: Anything with SB3's ``predict``.
+        hub: Driver slots.
+        actuators: The actuator backend.
+        clock: Time source (a :class:`hw.clock.ManualClock` in tests).
+        log: Optional ``log(channel, t, data)`` sink for the per-tick JSON (the raw log).
+        viz: Optional :class:`carnav_env.viz.EpisodeRecorder` (``begin_episode`` already called).
+        truth_pose: Optional callable giving the true pose to draw (emulation only).
+        history: Ticks kept in :attr:`records`.
+        warm_up: Run perception and the policy once at construction, so JIT compilation
+            and first-call costs never land in a control tick.
+    """
+
+    def __init__(
+        self,
+        config: HwConfig,
+        policy: Any,
+        hub: SensorHub,
+        actuators: ActuatorBackend,
+        clock: Clock,
+        log: Callable[[str, float, bytes], None] | None = None,
+        viz: Any = None,
+        truth_pose: Callable[[], np.ndarray] | None = None,
+        history: int = 100_000,
+        warm_up: bool = True,
+    ) -> None:
+        self.config = config
+        env = config.env
+        self.policy = policy
+        self.hub = hub
+        self.actuators = actuators
+        self.clock = clock
+        self.log = log
+        self.viz = viz
+        self.truth_pose = truth_pose
+        self.dt = env.dt
+        self.spec = GridSpec.covering(config.bounds, env.grid)
+        self.builder = ObservationBuilder(env, self.spec, config.target)
+        self.monitor = FreshnessMonitor(
+            config.safety, require_ins=config.position_source == "mip-nav"
+        )
+        self.conditioner = CommandConditioner(env.vehicle, config.safety, config.max_reverse_speed)
+        self.fsm = SafetyStateMachine(config.safety)
+        self.heartbeat = Heartbeat()
+        self.records: deque[TickRecord] = deque(maxlen=history)
+        self.cmd = Command(0.0, 0.0)
+        self.k = 0
+        self.goal_reached = False
+        self.overruns = 0
+        self.consecutive_overruns = 0
+        self._enabled = False
+        self._policy_state: Any = None
+        self._episode_start = True
+        self._last_scan_seq: int | None = None
+        self._good_fix: GnssFix | None = None
+        self._est_pose: np.ndarray | None = None
+        self._est_time: float | None = None
+        self._plane = tangent_plane(env.gnss)
+        self._stop_loop = False
+        self._track_bad_since: float | None = None
+        if warm_up:
+            self.warm_up()
+
+    def warm_up(self) -> None:
+        """Run perception and ``policy.predict`` once on a dummy input, then reset the map."""
+        env = self.config.env
+        lat, lon, h = env.gnss.origin_lat_deg, env.gnss.origin_lon_deg, env.gnss.origin_h
+        ranges = np.full(env.lidar.n_beams, env.lidar.max_range, dtype=np.float32)
+        observed = self.builder.build(
+            ranges, GnssFix(lat, lon, h, 0.0, True), Attitude(0.0, 0.0, 0.0), 0.0, 0.0
+        )
+        try:
+            self.policy.predict(
+                observed.obs, state=None, episode_start=np.array([True]), deterministic=True
+            )
+        except Exception:  # noqa: BLE001 - a failing policy is caught again in the first tick
+            pass
+        self.builder.perception.reset()
+
+    # ------------------------------------------------------------------ helpers
+    def _position_fix(self, snap: SensorSnapshot, health: Health, t: float) -> GnssFix | None:
+        """A fix for the perception: the current one, or dead reckoning while it is lost."""
+        fix = snap.fix
+        stale = any(i.source == "gnss" for i in health.issues) or health.gnss_degraded
+        if fix is not None and fix.has_fix and not stale:
+            g = to_gnss_fix(fix, self.config.env.gnss.origin_h)
+            self._good_fix = g
+            return g
+        if self._est_pose is None or self._good_fix is None or snap.imu is None:
+            return None
+        # Dead reckoning from the last estimate (rear-axle speed along the IMU heading).
+        fb = snap.feedback
+        v = 0.0 if fb is None else fb.speed * math.cos(fb.steering_angle)
+        th = yaw_to_heading(snap.imu.yaw)
+        dt = max(0.0, t - (self._est_time if self._est_time is not None else t))
+        x = float(self._est_pose[0]) + v * math.cos(th) * dt
+        y = float(self._est_pose[1]) + v * math.sin(th) * dt
+        e, n, u = antenna_position(np.array([x, y, th]), self.config.env.gnss)
+        lat, lon, h = self._plane.from_enu(e, n, u)
+        return GnssFix(lat, lon, h, t, False)
+
+    def _observe(
+        self, snap: SensorSnapshot, health: Health, t: float, extra: list[Issue]
+    ) -> Observed | None:
+        if snap.scan is None or snap.imu is None or not snap.imu.valid:
+            return None
+        fix = self._position_fix(snap, health, t)
+        if fix is None:
+            return None
+        scan_fresh = not any(i.source == "scan" for i in health.issues)
+        new_scan = snap.scan.stamp.seq != self._last_scan_seq
+        steer = snap.feedback.steering_angle if snap.feedback is not None else self.cmd.steer
+        try:
+            observed = self.builder.build(
+                self.builder.ranges(snap.scan),
+                fix,
+                to_attitude(snap.imu),
+                self.cmd.speed,
+                steer,
+                integrate=new_scan and scan_fresh,
+            )
+        except ValueError as exc:
+            extra.append(Issue("perception", "invalid", str(exc)))
+            return None
+        self._last_scan_seq = snap.scan.stamp.seq
+        self._est_pose = observed.result.pose
+        self._est_time = t
+        return observed
+
+    def _tracking_issue(self, feedback, t: float) -> Issue | None:
+        """Steering encoder vs command error beyond its limit for too long (PROTOCOLS §6)."""
+        cfg = self.config.safety
+        if feedback is None or not math.isfinite(cfg.steer_tracking_error) or not self._enabled:
+            self._track_bad_since = None
+            return None
+        err = abs(feedback.steering_angle - self.cmd.steer)
+        if err <= cfg.steer_tracking_error:
+            self._track_bad_since = None
+            return None
+        if self._track_bad_since is None:
+            self._track_bad_since = t
+        if t - self._track_bad_since >= cfg.steer_tracking_time:
+            return Issue("actuator", "mismatch", f"steering error {err:.3f} rad", latching=True)
+        return None
+
+    def _decide(self, observed: Observed) -> tuple[tuple[float, float] | None, Issue | None]:
+        try:
+            action, self._policy_state = self.policy.predict(
+                observed.obs,
+                state=self._policy_state,
+                episode_start=np.array([self._episode_start]),
+                deterministic=True,
+            )
+        except Exception as exc:  # noqa: BLE001 - any policy failure must stop the car
+            return None, Issue("policy", "exception", f"{type(exc).__name__}: {exc}", True)
+        self._episode_start = False
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            return None, Issue("policy", "invalid", f"action shape {a.shape}", True)
+        if not np.all(np.isfinite(a)):
+            return None, Issue("policy", "nan", f"action {a.tolist()}", True)
+        return (float(a[0]), float(a[1])), None
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, overrun: bool = False) -> TickRecord:
+        """One control tick at the clock's current time."""
+        t = self.clock.now()
+        env = self.config.env
+        extra: list[Issue] = []
+        try:
+            feedback = self.actuators.read_feedback()
+        except Exception as exc:  # noqa: BLE001 - a dead actuator chain is a fault
+            feedback = None
+            extra.append(Issue("actuator", "exception", str(exc), latching=True))
+        snap = self.hub.snapshot(feedback)
+        health = self.monitor.check(snap, t)
+        if overrun:
+            self.consecutive_overruns += 1
+            self.overruns += 1
+        else:
+            self.consecutive_overruns = 0
+        mismatch = self._tracking_issue(feedback, t)
+        if mismatch is not None:
+            extra.append(mismatch)
+        if self.consecutive_overruns > self.config.safety.max_consecutive_overruns:
+            extra.append(Issue("overrun", "late", f"{self.consecutive_overruns} ticks late"))
+        observed = self._observe(snap, health, t, extra)
+        if observed is not None and self.fsm.state == SafetyState.ACTIVE:
+            if observed.distance_to_goal <= env.goal_tolerance:
+                self.goal_reached = True
+                self.fsm.stop()
+        state = self.fsm.update(t, health, tuple(extra), self.cmd.speed)
+
+        action = None
+        if state == SafetyState.ACTIVE:
+            issue = None
+            if observed is None:
+                issue = Issue("perception", "missing", "no observation")
+            else:
+                action, issue = self._decide(observed)
+            if issue is not None:
+                extra.append(issue)
+                state = self.fsm.update(t, Health(health.issues), (issue,), self.cmd.speed)
+
+        veh = env.vehicle
+        if state == SafetyState.ACTIVE and action is not None:
+            u1 = min(max(action[0], -1.0), 1.0) * veh.max_speed
+            phidot = min(max(action[1], -1.0), 1.0) * veh.max_steer_rate
+            cap = self.config.safety.degraded_speed if health.gnss_degraded else None
+            cmd = self.conditioner.condition(
+                self.cmd.steer + phidot * self.dt, u1, self.cmd, self.dt, cap
+            )
+        elif state == SafetyState.STOPPING:
+            cmd = self.conditioner.stop(self.cmd, self.dt)
+        else:
+            cmd = Command(self.cmd.steer, 0.0)
+
+        volts = None
+        if state in (SafetyState.FAULT, SafetyState.DISARMED):
+            if self._enabled or self.k == 0:
+                self.actuators.disable()
+                self._enabled = False
+        else:
+            if not self._enabled:
+                self.actuators.enable()
+                self._enabled = True
+            volts = self.actuators.write(cmd.steer, cmd.speed)
+        beat = self.heartbeat.tick(alive=state != SafetyState.FAULT)
+        self.actuators.heartbeat(beat)
+        self.cmd = cmd
+
+        pose = None if observed is None else tuple(float(v) for v in observed.result.pose)
+        rec = TickRecord(
+            self.k,
+            t,
+            state,
+            cmd,
+            volts,
+            action,
+            health.issues + tuple(extra),
+            pose,  # type: ignore[arg-type]
+            None if observed is None else observed.distance_to_goal,
+            self.goal_reached,
+            health.gnss_degraded,
+            beat,
+            overrun,
+        )
+        self.records.append(rec)
+        if self.log is not None:
+            self.log("tick", t, rec.to_json().encode())
+        if self.viz is not None and observed is not None:
+            self._log_viz(rec, observed, snap)
+        self.k += 1
+        return rec
+
+    def _log_viz(self, rec: TickRecord, observed: Observed, snap: SensorSnapshot) -> None:
+        est = observed.result.pose
+        truth = est if self.truth_pose is None else self.truth_pose()
+        steer = snap.feedback.steering_angle if snap.feedback is not None else rec.command.steer
+        self.viz.log_step(
+            rec.k,
+            rec.t,
+            truth,
+            estimated_pose=est,
+            steer=steer,
+            speed=rec.command.speed,
+            distance_to_goal=observed.distance_to_goal,
+            scan_points=observed.result.points,
+            crop=observed.result.crop,
+            grid=self.builder.perception.grid.probability,
+        )
+        if rec.action is not None:
+            diag = getattr(self.policy, "last_diagnostics", None)
+            if diag is not None:
+                self.viz.log_diagnostics(diag, rec.k)
+
+    # ------------------------------------------------------------------ the loop
+    def request_stop_loop(self) -> None:
+        """Make :meth:`run` return after the current tick."""
+        self._stop_loop = True
+
+    def run(
+        self,
+        max_time: float | None = None,
+        until: Callable[[TickRecord], bool] | None = None,
+    ) -> TickRecord | None:
+        """Tick on absolute deadlines until ``until(record)``, ``max_time`` or a stop request.
+
+        Returns:
+            The last tick's record.
+        """
+        clock = self.clock
+        t0 = next_t = clock.now()
+        last = None
+        overrun = False
+        self._stop_loop = False
+        while not self._stop_loop:
+            clock.sleep_until(next_t)
+            last = self.step(overrun)
+            next_t += self.dt
+            now = clock.now()
+            overrun = now > next_t
+            if overrun:  # skip the deadlines already missed, never drift
+                next_t += math.ceil((now - next_t) / self.dt) * self.dt
+            if until is not None and until(last):
+                break
+            if max_time is not None and now - t0 >= max_time:
+                break
+        return last

@@ -1,0 +1,1 @@
+"""Device drivers: one reader thread per device, latest-value slots, actuator backends."""
