@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
@@ -44,6 +43,7 @@ from scipy import stats
 import carnav_env  # noqa: F401  (registers the env ids)
 from benchmarks.rollout import EpisodeResult, run_episode
 from carnav_env.config import CarNavConfig, load_toml
+from carnav_env.metrics import StaticClearance
 
 Z95 = 1.959963984540054
 """Standard-normal quantile of 0.975."""
@@ -134,166 +134,6 @@ def bootstrap_interval(
     alpha = (1.0 - confidence) / 2
     lo, hi = np.quantile(boot, [alpha, 1.0 - alpha])
     return value, float(lo), float(hi)
-
-
-# ------------------------------------------------------------------------- clearance
-@numba.njit(cache=True)
-def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
-    abx, aby = bx - ax, by - ay
-    ll = abx * abx + aby * aby
-    t = 0.0
-    if ll != 0.0:
-        t = min(max(((px - ax) * abx + (py - ay) * aby) / ll, 0.0), 1.0)
-    return math.hypot(px - (ax + t * abx), py - (ay + t * aby))
-
-
-@numba.njit(cache=True)
-def segment_distance(
-    p0x: float,
-    p0y: float,
-    p1x: float,
-    p1y: float,
-    q0x: float,
-    q0y: float,
-    q1x: float,
-    q1y: float,
-) -> float:
-    """Distance between segments p0p1 and q0q1, 0 where they cross (as in carnav_env.metrics)."""
-    rx, ry, sx, sy = p1x - p0x, p1y - p0y, q1x - q0x, q1y - q0y
-    denom = rx * sy - ry * sx
-    if denom != 0.0:
-        qpx, qpy = q0x - p0x, q0y - p0y
-        t = (qpx * sy - qpy * sx) / denom
-        u = (qpx * ry - qpy * rx) / denom
-        if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
-            return 0.0
-    return min(
-        min(
-            _point_segment(p0x, p0y, q0x, q0y, q1x, q1y),
-            _point_segment(p1x, p1y, q0x, q0y, q1x, q1y),
-        ),
-        min(
-            _point_segment(q0x, q0y, p0x, p0y, p1x, p1y),
-            _point_segment(q1x, q1y, p0x, p0y, p1x, p1y),
-        ),
-    )
-
-
-@numba.njit(cache=True)
-def _inside_convex(px: float, py: float, poly: NDArray) -> bool:
-    k = poly.shape[0]
-    for i in range(k):
-        j = (i + 1) % k
-        ex, ey = poly[j, 0] - poly[i, 0], poly[j, 1] - poly[i, 1]
-        if ex * (py - poly[i, 1]) - ey * (px - poly[i, 0]) < 0.0:
-            return False
-    return True
-
-
-@numba.njit(cache=True)
-def _static_clearance(
-    x: float,
-    y: float,
-    th: float,
-    length: float,
-    width: float,
-    circles: NDArray,
-    vertices: NDArray,
-    starts: NDArray,
-    walls: NDArray,
-) -> float:
-    c, s = math.cos(th), math.sin(th)
-    hl, hw = 0.5 * length, 0.5 * width
-    best = math.inf
-    for i in range(circles.shape[0]):
-        rx, ry = circles[i, 0] - x, circles[i, 1] - y
-        dx = max(abs(rx * c + ry * s) - hl, 0.0)
-        dy = max(abs(-rx * s + ry * c) - hw, 0.0)
-        best = min(best, max(math.hypot(dx, dy) - circles[i, 2], 0.0))
-    rect = np.empty((4, 2))
-    lx = (hl, -hl, -hl, hl)
-    ly = (hw, hw, -hw, -hw)
-    for k in range(4):
-        rect[k, 0] = x + c * lx[k] - s * ly[k]
-        rect[k, 1] = y + s * lx[k] + c * ly[k]
-    for p in range(starts.shape[0] - 1):
-        poly = vertices[starts[p] : starts[p + 1]]
-        if _inside_convex(rect[0, 0], rect[0, 1], poly) or _inside_convex(
-            poly[0, 0], poly[0, 1], rect
-        ):
-            return 0.0
-        n = poly.shape[0]
-        for a in range(4):
-            b = (a + 1) % 4
-            for e in range(n):
-                f = (e + 1) % n
-                d = segment_distance(
-                    rect[a, 0], rect[a, 1], rect[b, 0], rect[b, 1],
-                    poly[e, 0], poly[e, 1], poly[f, 0], poly[f, 1],
-                )  # fmt: skip
-                best = min(best, d)
-    for w in range(walls.shape[0]):
-        for a in range(4):
-            b = (a + 1) % 4
-            d = segment_distance(
-                rect[a, 0], rect[a, 1], rect[b, 0], rect[b, 1],
-                walls[w, 0], walls[w, 1], walls[w, 2], walls[w, 3],
-            )  # fmt: skip
-            best = min(best, d)
-    return best
-
-
-class StaticClearance:
-    """Compiled :func:`carnav_env.metrics.min_clearance` for layouts without movers.
-
-    Same definition (discs: rectangle–point distance − r; convex polygons: 0 if a corner
-    of one lies in the other, else the smallest edge–edge distance; walls: edge–edge),
-    but a numba loop instead of Python, so the per-step clearance no longer dominates
-    the evaluation (``carnav bench``). Dynamic layouts go to the original function.
-    """
-
-    def __init__(self) -> None:
-        """Create an empty per-layout cache."""
-        self._layout: Any = None
-        self._walls = False
-        self._arrays: tuple[NDArray, NDArray, NDArray, NDArray] = (
-            np.zeros((0, 3)),
-            np.zeros((0, 2)),
-            np.zeros(1, dtype=np.int64),
-            np.zeros((0, 4)),
-        )
-
-    def _prepare(self, layout: Any, walls: bool) -> None:
-        polys = [np.ascontiguousarray(p, dtype=np.float64) for p in layout.polygons]
-        vertices = np.vstack(polys) if polys else np.zeros((0, 2))
-        starts = np.cumsum([0] + [len(p) for p in polys]).astype(np.int64)
-        w = layout.wall_segments() if walls else np.zeros((0, 4))
-        circles = np.ascontiguousarray(layout.circles, dtype=np.float64).reshape(-1, 3)
-        self._arrays = (circles, vertices, starts, np.ascontiguousarray(w, dtype=np.float64))
-        self._layout, self._walls = layout, walls
-
-    def __call__(self, pose: NDArray, layout: Any, vehicle: Any, walls: bool = False) -> float:
-        """Smallest clearance [m] of the car's rectangle at ``pose`` (``inf`` if no obstacle)."""
-        if getattr(layout, "is_dynamic", False):
-            from carnav_env.metrics import min_clearance
-
-            return min_clearance(pose, layout, vehicle, walls)
-        if layout is not self._layout or walls != self._walls:
-            self._prepare(layout, walls)
-        circles, vertices, starts, w = self._arrays
-        return float(
-            _static_clearance(
-                float(pose[0]),
-                float(pose[1]),
-                float(pose[2]),
-                float(vehicle.length),
-                float(vehicle.width),
-                circles,
-                vertices,
-                starts,
-                w,
-            )
-        )
 
 
 # ----------------------------------------------------------------------------- suite
@@ -1198,7 +1038,6 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
 
 __all__ = [
     "EpisodeSpec",
-    "StaticClearance",
     "bench",
     "PolicySpec",
     "SuiteConfig",

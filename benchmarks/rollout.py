@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 import carnav_env  # noqa: F401  (registers the env ids)
 from carnav_env.config import CarNavConfig, load_toml
-from carnav_env.metrics import min_clearance
+from carnav_env.metrics import StaticClearance
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ def run_episode(
     seed: int,
     deterministic: bool = True,
     on_step: Any = None,
-    clearance: Any = min_clearance,
+    clearance: Any = None,
 ) -> EpisodeResult:
     """Run one episode of ``policy`` (SB3 ``predict`` interface) on ``env``.
 
@@ -54,10 +54,13 @@ def run_episode(
         deterministic: Passed to ``predict``.
         on_step: Optional callback ``(obs, action, info)`` after each step.
         clearance: ``(pose, layout, vehicle, walls) -> float`` used for the minimum
-            clearance (default :func:`carnav_env.metrics.min_clearance`).
+            clearance (default: a compiled :class:`carnav_env.metrics.StaticClearance`,
+            which equals :func:`carnav_env.metrics.min_clearance`).
     """
     import time as _time
 
+    if clearance is None:
+        clearance = StaticClearance()
     obs, info = env.reset(seed=seed)
     base = env.unwrapped
     layout, vehicle = base.layout, base.config.vehicle

@@ -81,7 +81,9 @@ def test_bootstrap_is_seeded_and_agrees_with_t_for_the_mean():
 
 # ------------------------------------------------------------------------- clearance
 def test_segment_distance_hand_values():
-    sd = ev.segment_distance
+    from carnav_env import metrics
+
+    sd = metrics.segment_distance
     assert sd(0, 0, 2, 2, 0, 2, 2, 0) == 0.0  # an X crosses
     assert sd(0, 0, 4, 0, 1, 1, 3, 1) == pytest.approx(1.0)  # parallel, 1 apart
     assert sd(0, 0, 1, 0, 4, 4, 4, -4) == pytest.approx(3.0)  # endpoint to a far segment
@@ -90,13 +92,14 @@ def test_segment_distance_hand_values():
 
 
 def test_static_clearance_equals_metrics_min_clearance():
+    from carnav_env import metrics
     from carnav_env.config import VehicleParams
     from carnav_env.metrics import min_clearance
     from carnav_env.scenarios import make_scenario
 
     veh = VehicleParams()
     rng = np.random.default_rng(3)
-    fast = ev.StaticClearance()
+    fast = metrics.StaticClearance()
     checked = zero = 0
     for k in range(12):
         sc = make_scenario("random", difficulty=k / 11, max_obstacles=16)
