@@ -90,25 +90,42 @@ def _rss_mb() -> float:
         return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
-def resident_memory_mb(n_envs: int = 4) -> tuple[float, float]:
-    """(process RSS with one env [MB], extra RSS per additional env [MB])."""
-    envs = [gym.make("CarNav-v0", scenario="random")]
-    envs[0].reset(seed=0)
-    for _ in range(100):
-        envs[0].step(envs[0].action_space.sample())
+_RSS_SCRIPT = """
+import gc, os, sys
+def rss():
+    with open(f"/proc/{os.getpid()}/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+import gymnasium as gym
+import carnav_env
+envs = []
+for i in range(int(sys.argv[1])):
+    e = gym.make("CarNav-v0", scenario="random")
+    e.reset(seed=i)
+    for _ in range(200):
+        e.step(e.action_space.sample())
+    envs.append(e)
     gc.collect()
-    one = _rss_mb()
-    for i in range(1, n_envs):
-        e = gym.make("CarNav-v0", scenario="random")
-        e.reset(seed=i)
-        for _ in range(100):
-            e.step(e.action_space.sample())
-        envs.append(e)
-    gc.collect()
-    per = (_rss_mb() - one) / (n_envs - 1)
-    for e in envs:
-        e.close()
-    return one, per
+    if i == 0:
+        one = rss()
+print(one, (rss() - one) / max(len(envs) - 1, 1))
+"""
+
+
+def resident_memory_mb(n_envs: int = 5) -> tuple[float, float]:
+    """(RSS of a fresh process holding one stepped env [MB], extra RSS per further env [MB]).
+
+    Measured in a subprocess, so nothing else this benchmark imported is counted.
+    """
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", _RSS_SCRIPT, str(n_envs)],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.split()
+    return float(out[0]), float(out[1])
 
 
 def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
@@ -181,7 +198,7 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
     )
     rows.append(("median reset", median_reset_ms(100 if quick else 300), "ms"))
     one, per = resident_memory_mb()
-    rows.append(("process RSS with one env", one, "MB"))
+    rows.append(("fresh process RSS with one stepped env", one, "MB"))
     rows.append(("extra RSS per additional env", per, "MB"))
     for name, us in step_breakdown(reps=500 if quick else 2000).items():
         rows.append((name, us, "µs"))
