@@ -147,3 +147,137 @@ def cast_rays(
         geometry.segments,
         out,
     )
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _wrap_2pi(a):
+    two_pi = 2.0 * np.pi
+    a = a % two_pi
+    if a < 0.0:
+        a += two_pi
+    return a
+
+
+@numba.njit(cache=True, nogil=True)
+def _beam_span(lo, span, a0, inc, n, bounds):
+    """Beam index ranges (two, for the wrap) whose angles a0 + i·inc lie in [lo, lo + span]."""
+    period = 2.0 * np.pi / inc
+    rel = _wrap_2pi(lo - a0)
+    eps = 1e-9
+    i_lo = int(np.ceil((rel - eps) / inc))
+    i_hi = int(np.floor((rel + span + eps) / inc))
+    bounds[0] = max(i_lo, 0)
+    bounds[1] = min(i_hi, n - 1)
+    j_lo = int(np.ceil((rel - eps) / inc - period))
+    j_hi = int(np.floor((rel + span + eps) / inc - period))
+    bounds[2] = max(j_lo, 0)
+    bounds[3] = min(j_hi, n - 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _cast_uniform(ox, oy, a0, inc, n, max_range, circles, segments, out):  # noqa: D103
+    for b in range(n):
+        out[b] = max_range
+    bounds = np.empty(4, dtype=np.int64)
+    for i in range(circles.shape[0]):
+        cx = circles[i, 0]
+        cy = circles[i, 1]
+        r = circles[i, 2]
+        fx = ox - cx
+        fy = oy - cy
+        d2 = fx * fx + fy * fy
+        if d2 <= r * r:
+            continue  # origin inside: a ray leaving a disc does not hit it (as in Chipmunk)
+        d = np.sqrt(d2)
+        if d - r > max_range:
+            continue
+        w = np.arcsin(r / d)
+        _beam_span(np.arctan2(-fy, -fx) - w, 2.0 * w, a0, inc, n, bounds)
+        cc = d2 - r * r
+        for part in range(2):
+            for b in range(bounds[2 * part], bounds[2 * part + 1] + 1):
+                a = a0 + b * inc
+                dx = np.cos(a)
+                dy = np.sin(a)
+                bb = dx * fx + dy * fy
+                disc = bb * bb - cc
+                if disc < 0.0:
+                    continue
+                t = -bb - np.sqrt(disc)
+                if 0.0 <= t < out[b]:
+                    out[b] = t
+    for i in range(segments.shape[0]):
+        x0 = segments[i, 0]
+        y0 = segments[i, 1]
+        ex = segments[i, 2] - x0
+        ey = segments[i, 3] - y0
+        wx = x0 - ox
+        wy = y0 - oy
+        # nearest point of the segment: cull beyond max_range
+        ee = ex * ex + ey * ey
+        u = 0.0
+        if ee > 0.0:
+            u = min(max(-(wx * ex + wy * ey) / ee, 0.0), 1.0)
+        px = wx + u * ex
+        py = wy + u * ey
+        if np.sqrt(px * px + py * py) > max_range:
+            continue
+        al0 = np.arctan2(wy, wx)
+        al1 = np.arctan2(wy + ey, wx + ex)
+        dal = al1 - al0
+        if dal > np.pi:
+            dal -= 2.0 * np.pi
+        elif dal < -np.pi:
+            dal += 2.0 * np.pi
+        if dal >= 0.0:
+            _beam_span(al0, dal, a0, inc, n, bounds)
+        else:
+            _beam_span(al1, -dal, a0, inc, n, bounds)
+        for part in range(2):
+            for b in range(bounds[2 * part], bounds[2 * part + 1] + 1):
+                a = a0 + b * inc
+                dx = np.cos(a)
+                dy = np.sin(a)
+                denom = dx * ey - dy * ex
+                if denom == 0.0:
+                    continue
+                t = (wx * ey - wy * ex) / denom
+                if t < 0.0 or t >= out[b]:
+                    continue
+                s = (wx * dy - wy * dx) / denom
+                if 0.0 <= s <= 1.0:
+                    out[b] = t
+    return out
+
+
+def cast_fan(
+    origin_x: float,
+    origin_y: float,
+    first_angle: float,
+    increment: float,
+    n_beams: int,
+    max_range: float,
+    geometry: WorldGeometry,
+    out: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """:func:`cast_rays` for an evenly spaced fan ``first_angle + i·increment``, i < n_beams.
+
+    Each primitive is only tested against the beams inside the angle it subtends,
+    so the cost grows with what the scanner sees rather than beams × primitives.
+    Same results as :func:`cast_rays`.
+    """
+    if not increment > 0:
+        raise ValueError(f"cast_fan: increment={increment!r} must be > 0")
+    if out is None:
+        out = np.empty(n_beams, dtype=np.float64)
+    return _cast_uniform(
+        float(origin_x),
+        float(origin_y),
+        float(first_angle),
+        float(increment),
+        int(n_beams),
+        float(max_range),
+        geometry.circles,
+        geometry.segments,
+        out,
+    )

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from carnav_env.config import LidarConfig
-from carnav_env.raycast import WorldGeometry, cast_rays
+from carnav_env.raycast import WorldGeometry, cast_fan
 
 
 @functools.lru_cache(maxsize=32)
@@ -58,7 +58,15 @@ def lidar_scan(
         no echo (or a dropped beam) reads exactly ``cfg.max_range``.
     """
     ox, oy = scanner_origin(pose, cfg)
-    ranges = cast_rays(ox, oy, beam_angles(cfg) + float(pose[2]), cfg.max_range, geometry)
+    ranges = cast_fan(
+        ox,
+        oy,
+        float(pose[2]) - 0.5 * cfg.fov,
+        cfg.angle_increment,
+        cfg.n_beams,
+        cfg.max_range,
+        geometry,
+    )
     if cfg.range_noise_std > 0.0 or cfg.dropout_prob > 0.0:
         if rng is None:
             raise ValueError("lidar_scan: an rng is required when noise or dropout is configured")

@@ -86,3 +86,25 @@ def test_noise_and_dropout_are_seeded():
     assert 0.02 < np.std(a[kept] - clean[kept]) < 0.08
     with pytest.raises(ValueError, match="rng"):
         lidar_scan(pose, g, cfg, None)
+
+
+def test_fan_caster_equals_the_per_ray_caster():
+    from carnav_env.raycast import cast_fan
+
+    worst, checked = 0.0, 0
+    for seed in range(15):
+        rng = np.random.default_rng(seed)
+        layout = make_scenario("random", difficulty=1.0).sample(rng)
+        for walls in (True, False):
+            g = layout.geometry(walls=walls)
+            for _ in range(10):
+                o = rng.uniform(-10, 10, 2)
+                a0 = rng.uniform(-7, 7)
+                n = int(rng.integers(2, 400))
+                fov = float(rng.choice([math.pi, 2 * math.pi * (n - 1) / n, 0.5, 4.0]))
+                inc = fov / (n - 1)
+                exact = cast_rays(o[0], o[1], a0 + inc * np.arange(n), 80.0, g)
+                fan = cast_fan(o[0], o[1], a0, inc, n, 80.0, g)
+                worst = max(worst, float(np.max(np.abs(exact - fan))))
+                checked += int(np.sum(exact < 80.0))
+    assert worst < 1e-9 and checked > 10_000
