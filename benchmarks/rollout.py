@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import time
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -57,8 +58,6 @@ def run_episode(
             clearance (default: a compiled :class:`carnav_env.metrics.StaticClearance`,
             which equals :func:`carnav_env.metrics.min_clearance`).
     """
-    import time as _time
-
     if clearance is None:
         clearance = StaticClearance()
     obs, info = env.reset(seed=seed)
@@ -71,11 +70,11 @@ def run_episode(
     prev = start
     steps, t_policy = 0, 0.0
     while True:
-        t0 = _time.perf_counter()
+        t0 = time.perf_counter()
         action, state = policy.predict(
             obs, state=state, episode_start=episode_start, deterministic=deterministic
         )
-        t_policy += _time.perf_counter() - t0
+        t_policy += time.perf_counter() - t0
         episode_start = np.array([False])
         obs, _, terminated, truncated, info = env.step(action)
         steps += 1

@@ -161,13 +161,11 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
         base._world.first_collision(centres)
 
     pose = base._pose
-    ranges = sensors.lidar_scan(pose, base._geometry, cfg.lidar, base.np_random)
     out = {
         "physics (RK4 + pymunk contacts, per decision)": timeit(physics),
         "lidar scan": timeit(lambda: sensors.lidar_scan(pose, base._geometry, cfg.lidar)),
         "observe (sensors + perception + obs)": timeit(base._observe),
     }
-    _ = ranges
     a = np.zeros(2, dtype=np.float32)
 
     def full():

@@ -75,9 +75,12 @@ def obstacle_clearances(
 def min_clearance(
     pose: NDArray[np.float64], layout: Layout, vehicle: VehicleParams, walls: bool = False
 ) -> float:
-    """Smallest :func:`obstacle_clearances` entry (``inf`` with no obstacles)."""
-    c = obstacle_clearances(pose, layout, vehicle, walls)
-    return float(c.min()) if c.size else float("inf")
+    """Smallest :func:`obstacle_clearances` entry (``inf`` with no obstacles), compiled.
+
+    Moving obstacles are not included. For many poses of one layout, keep a
+    :class:`StaticClearance` instead (it caches the layout's arrays).
+    """
+    return StaticClearance()(pose, layout, vehicle, walls)
 
 
 # ------------------------------------------------- compiled clearance (static layouts)
@@ -188,12 +191,12 @@ def _static_clearance(
 
 
 class StaticClearance:
-    """Compiled :func:`min_clearance` for layouts without movers.
+    """Smallest clearance of the car's rectangle to a layout's static obstacles, compiled.
 
-    Same definition (discs: rectangle–point distance − r; convex polygons: 0 if a corner
-    of one lies in the other, else the smallest edge–edge distance; walls: edge–edge),
-    but a numba loop instead of Python, so the per-step clearance no longer dominates
-    the evaluation (``carnav bench``). Dynamic layouts go to the original function.
+    Same definition as :func:`obstacle_clearances` (discs: rectangle–point distance − r;
+    convex polygons: 0 if a corner of one lies in the other, else the smallest edge–edge
+    distance; walls: edge–edge), as a numba loop over the layout's arrays, which are
+    cached per layout. Moving obstacles are not included.
     """
 
     def __init__(self) -> None:
@@ -218,8 +221,6 @@ class StaticClearance:
 
     def __call__(self, pose: NDArray, layout: Any, vehicle: Any, walls: bool = False) -> float:
         """Smallest clearance [m] of the car's rectangle at ``pose`` (``inf`` if no obstacle)."""
-        if getattr(layout, "is_dynamic", False):
-            return min_clearance(pose, layout, vehicle, walls)
         if layout is not self._layout or walls != self._walls:
             self._prepare(layout, walls)
         circles, vertices, starts, w = self._arrays

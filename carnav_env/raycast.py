@@ -45,6 +45,36 @@ class WorldGeometry:
             raise ValueError(f"WorldGeometry.circles radii must be > 0, got {self.circles[:, 2]}")
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _ray_circle(fx, fy, dx, dy, cc, best):
+    """min(best, entry distance along unit ray (dx, dy) into a disc).
+
+    ``(fx, fy)`` = origin − centre, ``cc`` = |f|² − r².
+    """
+    bb = dx * fx + dy * fy
+    disc = bb * bb - cc
+    if disc < 0.0:
+        return best
+    t = -bb - np.sqrt(disc)
+    return t if 0.0 <= t < best else best
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _ray_segment(wx, wy, ex, ey, dx, dy, best):
+    """min(best, distance along unit ray (dx, dy) to segment start + s·(ex, ey), s ∈ [0, 1]).
+
+    ``(wx, wy)`` = segment start − origin.
+    """
+    denom = dx * ey - dy * ex
+    if denom == 0.0:
+        return best
+    t = (wx * ey - wy * ex) / denom
+    if t < 0.0 or t >= best:
+        return best
+    s = (wx * dy - wy * dx) / denom
+    return t if 0.0 <= s <= 1.0 else best
+
+
 @numba.njit(cache=True, nogil=True)
 def _cast(ox, oy, angles, max_range, circles, segments, out):  # noqa: D103
     nb = angles.shape[0]
@@ -85,31 +115,15 @@ def _cast(ox, oy, angles, max_range, circles, segments, out):  # noqa: D103
             i = keep_c[k]
             fx = ox - circles[i, 0]
             fy = oy - circles[i, 1]
-            bb = dx * fx + dy * fy
             cc = fx * fx + fy * fy - circles[i, 2] * circles[i, 2]
-            disc = bb * bb - cc
-            if disc < 0.0:
-                continue
-            t = -bb - np.sqrt(disc)
-            if 0.0 <= t < best:
-                best = t
+            best = _ray_circle(fx, fy, dx, dy, cc, best)
         for k in range(ks):
             i = keep_s[k]
-            x0 = segments[i, 0]
-            y0 = segments[i, 1]
-            ex = segments[i, 2] - x0
-            ey = segments[i, 3] - y0
-            denom = dx * ey - dy * ex
-            if denom == 0.0:
-                continue
-            wx = x0 - ox
-            wy = y0 - oy
-            t = (wx * ey - wy * ex) / denom
-            if t < 0.0 or t >= best:
-                continue
-            s = (wx * dy - wy * dx) / denom
-            if 0.0 <= s <= 1.0:
-                best = t
+            wx = segments[i, 0] - ox
+            wy = segments[i, 1] - oy
+            ex = segments[i, 2] - segments[i, 0]
+            ey = segments[i, 3] - segments[i, 1]
+            best = _ray_segment(wx, wy, ex, ey, dx, dy, best)
         out[b] = best
     return out
 
@@ -197,15 +211,7 @@ def _cast_uniform(ox, oy, a0, inc, n, max_range, circles, segments, out):  # noq
         for part in range(2):
             for b in range(bounds[2 * part], bounds[2 * part + 1] + 1):
                 a = a0 + b * inc
-                dx = np.cos(a)
-                dy = np.sin(a)
-                bb = dx * fx + dy * fy
-                disc = bb * bb - cc
-                if disc < 0.0:
-                    continue
-                t = -bb - np.sqrt(disc)
-                if 0.0 <= t < out[b]:
-                    out[b] = t
+                out[b] = _ray_circle(fx, fy, np.cos(a), np.sin(a), cc, out[b])
     for i in range(segments.shape[0]):
         x0 = segments[i, 0]
         y0 = segments[i, 1]
@@ -236,17 +242,7 @@ def _cast_uniform(ox, oy, a0, inc, n, max_range, circles, segments, out):  # noq
         for part in range(2):
             for b in range(bounds[2 * part], bounds[2 * part + 1] + 1):
                 a = a0 + b * inc
-                dx = np.cos(a)
-                dy = np.sin(a)
-                denom = dx * ey - dy * ex
-                if denom == 0.0:
-                    continue
-                t = (wx * ey - wy * ex) / denom
-                if t < 0.0 or t >= out[b]:
-                    continue
-                s = (wx * dy - wy * dx) / denom
-                if 0.0 <= s <= 1.0:
-                    out[b] = t
+                out[b] = _ray_segment(wx, wy, ex, ey, np.cos(a), np.sin(a), out[b])
     return out
 
 

@@ -94,7 +94,7 @@ def test_segment_distance_hand_values():
 def test_static_clearance_equals_metrics_min_clearance():
     from carnav_env import metrics
     from carnav_env.config import VehicleParams
-    from carnav_env.metrics import min_clearance
+    from carnav_env.metrics import min_clearance, obstacle_clearances
     from carnav_env.scenarios import make_scenario
 
     veh = VehicleParams()
@@ -114,8 +114,10 @@ def test_static_clearance_equals_metrics_min_clearance():
                         rng.uniform(-np.pi, np.pi),
                     ]
                 )
-                ref = min_clearance(pose, layout, veh, walls)
+                per_obstacle = obstacle_clearances(pose, layout, veh, walls)  # Python reference
+                ref = float(per_obstacle.min())
                 assert fast(pose, layout, veh, walls) == pytest.approx(ref, abs=1e-9)
+                assert min_clearance(pose, layout, veh, walls) == pytest.approx(ref, abs=1e-9)
                 checked += 1
                 zero += ref == 0.0
     assert checked == 600 and zero > 20  # overlapping poses are covered too
