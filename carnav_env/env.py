@@ -284,7 +284,7 @@ class CarNavEnv(gym.Env):
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
         return {
             "pose": self._pose.copy(),
-            "estimated_pose": np.array(self._estimated_pose, dtype=np.float64),
+            "estimated_pose": self._estimated_pose,  # a fresh array from the perception
             "steer": self._steer,
             "speed": self._speed,
             "collision": self._collision,

@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -272,6 +273,30 @@ def tangent_to_geodetic(
     )
 
 
+@numba.njit(cache=True, nogil=True)
+def geodetic_to_enu_kernel(
+    lat_deg: float, lon_deg: float, h: float, params: NDArray[np.float64]
+) -> tuple[float, float, float, bool]:
+    """Compiled Eqns 1–2 for one point: geodetic [deg, deg, m] → (e, n, u) [m], near.
+
+    ``near`` tells whether the point lies within ``max_distance`` of the origin;
+    ``params`` is :attr:`TangentPlane.params`. No input checks: :meth:`TangentPlane.to_enu`
+    is the checked entry point; the perception pipeline calls this from its compiled step.
+    """
+    phi = math.radians(lat_deg)
+    lam = math.radians(lon_deg)
+    sp = math.sin(phi)
+    cp = math.cos(phi)
+    rn = WGS84_A / math.sqrt(1.0 - WGS84_E2 * sp * sp)
+    dx = (rn + h) * cp * math.cos(lam) - params[0]
+    dy = (rn + h) * cp * math.sin(lam) - params[1]
+    dz = (rn * (1.0 - WGS84_E2) + h) * sp - params[2]
+    e = params[3] * dx + params[4] * dy + params[5] * dz
+    n = params[6] * dx + params[7] * dy + params[8] * dz
+    u = params[9] * dx + params[10] * dy + params[11] * dz
+    return e, n, u, math.sqrt(e * e + n * n) <= params[12]
+
+
 class TangentPlane:
     """A fixed ENU tangent plane with a fast scalar path (the per-step hot path).
 
@@ -287,7 +312,7 @@ class TangentPlane:
         max_distance: Largest accepted horizontal distance from the origin [m].
     """
 
-    __slots__ = ("origin", "max_distance", "_p0", "_r")
+    __slots__ = ("origin", "max_distance", "params", "_p0", "_r")
 
     def __init__(
         self,
@@ -310,6 +335,10 @@ class TangentPlane:
         """Largest accepted horizontal distance from the origin [m]."""
         self._p0 = tuple(float(v) for v in geodetic_to_ecef(*self.origin))
         self._r = tuple(float(v) for v in tangent_rotation(*self.origin[:2], "enu").ravel())
+        self.params = np.array([*self._p0, *self._r, self.max_distance])
+        """``(13,)`` origin ECEF, ENU rotation (row-major) and ``max_distance``, for
+        :func:`geodetic_to_enu_kernel`."""
+        self.params.flags.writeable = False
 
     def _check_distance(self, e: float, n: float) -> None:
         d = math.hypot(e, n)
@@ -331,17 +360,9 @@ class TangentPlane:
             raise ValueError(f"lat_deg={lat_deg!r} must be in [-90, 90]")
         if not (math.isfinite(lon_deg) and math.isfinite(h)):
             raise ValueError(f"lon_deg={lon_deg!r} and h={h!r} must be finite")
-        phi, lam = math.radians(lat_deg), math.radians(lon_deg)
-        sp, cp = math.sin(phi), math.cos(phi)
-        rn = WGS84_A / math.sqrt(1.0 - WGS84_E2 * sp * sp)
-        dx = (rn + h) * cp * math.cos(lam) - self._p0[0]
-        dy = (rn + h) * cp * math.sin(lam) - self._p0[1]
-        dz = (rn * (1.0 - WGS84_E2) + h) * sp - self._p0[2]
-        r = self._r
-        e = r[0] * dx + r[1] * dy + r[2] * dz
-        n = r[3] * dx + r[4] * dy + r[5] * dz
-        u = r[6] * dx + r[7] * dy + r[8] * dz
-        self._check_distance(e, n)
+        e, n, u, ok = geodetic_to_enu_kernel(float(lat_deg), float(lon_deg), float(h), self.params)
+        if not ok:
+            self._check_distance(e, n)
         return e, n, u
 
     def from_enu(self, e: float, n: float, u: float) -> tuple[float, float, float]:
@@ -391,4 +412,5 @@ __all__ = [
     "geodetic_to_tangent",
     "tangent_to_geodetic",
     "TangentPlane",
+    "geodetic_to_enu_kernel",
 ]

@@ -184,8 +184,8 @@ def make_state(
         s, c = 0.0, 1.0
     vx, vy = goal_velocity_body
     out = np.array([gx, gy, d, s, c, speed, steer, yaw_rate, vx, vy], dtype=np.float32)
-    np.clip(out, low, high, out=out)
-    return out
+    np.maximum(out, low, out=out)  # = np.clip, without its Python-level overhead (3 µs)
+    return np.minimum(out, high, out=out)
 
 
 def goal_in_body_frame(

@@ -57,7 +57,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from carnav_env.config import CarNavConfig, GnssConfig, GridConfig, LidarConfig, VehicleParams
-from carnav_env.geodesy import TangentPlane
+from carnav_env.geodesy import TangentPlane, geodetic_to_enu_kernel
 from carnav_env.observation import (
     MAX_OBSTACLE_DISTANCE,
     MAX_OBSTACLE_RADIUS,
@@ -74,7 +74,9 @@ _NORMALISATION_CODE = {"seen": 0, "scans": 1, "logodds": 2}
 
 
 # --------------------------------------------------------------------------- Eqn 4 maths
+@numba.njit(cache=True, nogil=True)
 def _rotation_tuple(roll: float, pitch: float, yaw: float) -> tuple[float, ...]:
+    # R_z(ψ) R_y(θ_p) R_x(φ_r) row-major (Eqn 4), compiled: the pipeline's kernel calls it.
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -468,14 +470,29 @@ def _clip_box(a0, da, a_lo, a_hi, b0, db, b_lo, b_hi, t0, t1):
     return t0, t1
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _seen_byte(cf, b, min_seen, min_returns):
+    # round(255·P) of the cell whose counts start at cf[b], P = hits/seen under the
+    # ``seen`` normalisation (exactly as OccupancyGrid.probability, then as the crop).
+    n = cf[b + 1]
+    if n >= min_seen and cf[b + 2] >= min_returns:
+        return np.uint8(np.rint(255.0 * np.float64(np.float32(cf[b] / n))))
+    return np.uint8(0)
+
+
 @numba.njit(cache=True, nogil=True)
-def _update_kernel(counts, logodds, gp, wp, lp, origin, pts, free, scan):  # noqa: D103
+def _update_kernel(counts, logodds, p8, gp, wp, lp, min_seen, min_returns, origin, pts, free, scan):  # noqa: D103,E501
     # counts (ny, nx, 4) int32: [..., 0] hits (scans with a return), 1 seen (scans that
     # hit or traversed the cell), 2 returns (every return), 3 stamp = 2·scan + hit flag.
-    # gp = (x_min, y_min, cell); wp = window (px, py, cos θ, sin θ, L_x/2, L_y/2, o_x);
-    # lp = (l_occ, l_free, l_clip). Scalars are unpacked once: it is several times faster.
+    # p8 (ny, nx) uint8 caches round(255·P) under ``seen`` for the crop; it changes only
+    # where a cell with hits changes. gp = (x_min, y_min, cell); wp = window (px, py,
+    # cos θ, sin θ, L_x/2, L_y/2, o_x); lp = (l_occ, l_free, l_clip). The arrays are
+    # used flat (cell j = iy·nx + ix) and scalars unpacked once: several times faster.
     ny = counts.shape[0]
     nx = counts.shape[1]
+    cf = counts.reshape(ny * nx * 4)
+    lf = logodds.reshape(ny * nx)
+    pf = p8.reshape(ny * nx)
     x_min = gp[0]
     y_min = gp[1]
     cell = gp[2]
@@ -491,8 +508,8 @@ def _update_kernel(counts, logodds, gp, wp, lp, origin, pts, free, scan):  # noq
     l_occ = lp[0]
     l_free = lp[1]
     l_clip = lp[2]
-    hit_mark = 2 * scan + 1
-    free_mark = 2 * scan
+    hit_mark = np.int32(2 * scan + 1)
+    free_mark = np.int32(2 * scan)
     # Phase 1: the cells holding a return (hits and seen at most once per scan).
     for k in range(pts.shape[0]):
         ix = int(math.floor((pts[k, 0] - x_min) / cell))
@@ -501,14 +518,16 @@ def _update_kernel(counts, logodds, gp, wp, lp, origin, pts, free, scan):  # noq
             continue
         if not _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off):
             continue
-        counts[iy, ix, 2] += 1
-        if counts[iy, ix, 3] == hit_mark:
-            continue
-        counts[iy, ix, 3] = hit_mark
-        counts[iy, ix, 0] += 1
-        counts[iy, ix, 1] += 1
-        v = logodds[iy, ix] + l_occ
-        logodds[iy, ix] = v if v < l_clip else l_clip
+        j = iy * nx + ix
+        b = 4 * j
+        cf[b + 2] += 1
+        if cf[b + 3] != hit_mark:
+            cf[b + 3] = hit_mark
+            cf[b] += 1
+            cf[b + 1] += 1
+            v = lf[j] + l_occ
+            lf[j] = v if v < l_clip else l_clip
+        pf[j] = _seen_byte(cf, b, min_seen, min_returns)
     # Phase 2: free space along every beam (Amanatides–Woo), clipped (Liang–Barsky)
     # to the window inflated by 0.75 cell and to the grid; the membership test
     # then decides per cell.
@@ -589,6 +608,8 @@ def _update_kernel(counts, logodds, gp, wp, lp, origin, pts, free, scan):  # noq
         if is_hit and whole:
             nsteps -= 1  # the end cell is the hit cell, already counted
         u_in = 0.0
+        j = iy * nx + ix
+        row = sy * nx
         for _ in range(nsteps + 1):
             u_out = tmx if tmx < tmy else tmy
             if (
@@ -599,17 +620,22 @@ def _update_kernel(counts, logodds, gp, wp, lp, origin, pts, free, scan):  # noq
                     or _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off)
                 )
             ):
-                if counts[iy, ix, 3] < free_mark:  # not yet hit or traversed in this scan
-                    counts[iy, ix, 3] = free_mark
-                    counts[iy, ix, 1] += 1
-                    v = logodds[iy, ix] + l_free
-                    logodds[iy, ix] = v if v > -l_clip else -l_clip
+                b = 4 * j
+                if cf[b + 3] < free_mark:  # not yet hit or traversed in this scan
+                    cf[b + 3] = free_mark
+                    cf[b + 1] += 1
+                    v = lf[j] + l_free
+                    lf[j] = v if v > -l_clip else -l_clip
+                    if cf[b] > 0:
+                        pf[j] = _seen_byte(cf, b, min_seen, min_returns)
             u_in = u_out
             if tmx < tmy:
                 ix += sx
+                j += sx
                 tmx += tdx
             else:
                 iy += sy
+                j += row
                 tmy += tdy
 
 
@@ -657,6 +683,54 @@ def _sample_kernel(counts, logodds, gp, sp, mode, min_seen, min_returns, scans, 
                 out_f[r, q] = p
 
 
+@numba.njit(cache=True, nogil=True)
+def _gather_kernel(p8, gp, sp, out):  # noqa: D103
+    # The crop of _sample_kernel under ``seen``, read from the cached bytes p8: same
+    # sample positions, same arithmetic. A row whose two ends lie inside the grid
+    # (with a margin far above rounding) has every sample inside: no bounds tests.
+    ny = p8.shape[0]
+    nx = p8.shape[1]
+    pf = p8.reshape(ny * nx)
+    x_min = gp[0]
+    y_min = gp[1]
+    cell = gp[2]
+    inv = 1.0 / cell
+    rows = out.shape[1]
+    cols = out.shape[2]
+    of = out.reshape(rows * cols)
+    c = sp[2]
+    s = sp[3]
+    xb0 = sp[4] + 0.5 * cell
+    last = cols - 1
+    for r in range(rows):
+        yb = sp[5] + (r + 0.5) * cell
+        bx = sp[0] + c * xb0 - s * yb - x_min
+        by = sp[1] + s * xb0 + c * yb - y_min
+        gx0 = bx * inv
+        gy0 = by * inv
+        gx1 = (bx + c * cell * last) * inv
+        gy1 = (by + s * cell * last) * inv
+        o = r * cols
+        if (
+            min(gx0, gx1) > 1e-6
+            and max(gx0, gx1) < nx - 1e-6
+            and min(gy0, gy1) > 1e-6
+            and max(gy0, gy1) < ny - 1e-6
+        ):
+            for q in range(cols):
+                ix = int((bx + c * cell * q) * inv)
+                iy = int((by + s * cell * q) * inv)
+                of[o + q] = pf[iy * nx + ix]
+        else:
+            for q in range(cols):
+                ix = int(math.floor((bx + c * cell * q) * inv))
+                iy = int(math.floor((by + s * cell * q) * inv))
+                v = np.uint8(0)
+                if 0 <= ix < nx and 0 <= iy < ny:
+                    v = pf[iy * nx + ix]
+                of[o + q] = v
+
+
 # --------------------------------------------------------------------------- occupancy grid
 class Cluster(NamedTuple):
     """A connected group of obstacle cells (ALGORITHMS §2.4 option B)."""
@@ -699,6 +773,8 @@ class OccupancyGrid:
         self.cfg = cfg
         self._counts = np.zeros((spec.ny, spec.nx, 4), dtype=np.int32)
         self.logodds = np.zeros(spec.shape, dtype=np.float32)
+        # round(255·P) under ``seen`` per cell, kept by the update for a fast crop.
+        self._p8 = np.zeros(spec.shape, dtype=np.uint8)
         self.scans = 0
         self._gp = np.array([spec.x_min, spec.y_min, spec.cell])
         self._lp = np.array([cfg.logodds_occ, cfg.logodds_free, cfg.logodds_clip])
@@ -722,6 +798,7 @@ class OccupancyGrid:
         """Zero every count (K = 0)."""
         self._counts[:] = 0
         self.logodds[:] = 0.0
+        self._p8[:] = 0
         self.scans = 0
 
     def update(self, scan: ScanPoints, pose: ArrayLike) -> None:
@@ -745,9 +822,12 @@ class OccupancyGrid:
         _update_kernel(
             self._counts,
             self.logodds,
+            self._p8,
             self._gp,
             wp,
             self._lp,
+            self.cfg.min_seen,
+            self.cfg.min_returns,
             origin,
             pts,
             free,
@@ -854,14 +934,18 @@ class OccupancyGrid:
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
             raise ValueError(f"pose={pose!r} must be finite")
         sp = np.array([x, y, math.cos(th), math.sin(th), x0, y0])
+        mode = self._mode(normalisation)
         u8 = np.zeros((1, rows, cols) if to_u8 else (1, 0, 0), dtype=np.uint8)
+        if to_u8 and mode == 0:
+            _gather_kernel(self._p8, self._gp, sp, u8)
+            return u8
         f = np.zeros((0, 0) if to_u8 else (rows, cols), dtype=np.float32)
         _sample_kernel(
             self._counts,
             self.logodds,
             self._gp,
             sp,
-            self._mode(normalisation),
+            mode,
             self.cfg.min_seen,
             self.cfg.min_returns,
             self.scans,
@@ -1683,6 +1767,88 @@ def _check_dt(dt: float) -> float:
 
 
 # --------------------------------------------------------------------------- pipeline
+@numba.njit(cache=True, nogil=True, inline="always")
+def _wrap(angle):  # noqa: D103
+    # geometry.wrap_angle, compiled (same arithmetic, same result).
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# Layout of the pipeline's packed constants (one array: each array argument of a
+# compiled call costs about 0.1 µs to dispatch). Offsets into PerceptionPipeline._consts.
+_K_PLANE = 0  # 13: TangentPlane.params
+_K_ANTENNA = 13  # 3: GNSS antenna lever arm, body FRD [m]
+_K_LEVER = 16  # 3: scanner lever arm d_s, body FRD [m]
+_K_LIMITS = 19  # 6: _scan_limits
+_K_GRID = 25  # 3: grid (x_min, y_min, cell)
+_K_WINDOW = 28  # 3: local window (L_x/2, L_y/2, o_x)
+_K_LOGODDS = 31  # 3: (l_occ, l_free, l_clip)
+_K_CROP = 34  # 1: body offset of the crop's first sample, −S·cell/2 [m]
+_K_DETECT = 35  # 8: tracker detection parameters (ObstacleTracker._dp)
+_K_KALMAN = 43  # 8: tracker filter parameters (ObstacleTracker._kp)
+_K_CLIP = 51  # 3: _OBSTACLE_CLIP
+_K_BEAMS = 54  # 2n: cos, then sin, of the body-frame beam angles
+
+
+@numba.njit(cache=True, nogil=True)
+def _pipeline_kernel(  # noqa: D103
+    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, counts, logodds, p8,
+    min_seen, min_returns, scans, mode, det, iw, fw, hk, hv, tracks, next_id, pts, crop,
+    obstacles,
+):  # fmt: skip
+    # One PerceptionPipeline.step in one call: pose (Eqns 1–2 and the lever arm), scan
+    # to world (Eqns 3–4), grid update (if valid), tracker, crop. k = the packed
+    # constants (_K_*), scratch = (3n,) float64 (heights, then no-echo endpoints).
+    # Returns (status, npts, x, y, θ, next_id): status −1 is success, −2 a fix beyond
+    # the tangent plane's max_distance, b >= 0 an invalid range in beam b.
+    n = ranges.shape[0]
+    rot = _rotation_tuple(roll, pitch, yaw)
+    e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_K_PLANE:_K_ANTENNA])
+    if not near:
+        return -2, 0, e, nn, 0.0, next_id
+    dx = k[_K_ANTENNA]
+    dy = k[_K_ANTENNA + 1]
+    dz = k[_K_ANTENNA + 2]
+    x = e - (rot[3] * dx + rot[4] * dy + rot[5] * dz)
+    y = nn - (rot[0] * dx + rot[1] * dy + rot[2] * dz)
+    th = _wrap(0.5 * math.pi - yaw)
+    rot_a = np.empty(9)
+    for i in range(9):
+        rot_a[i] = rot[i]
+    cos_a = k[_K_BEAMS : _K_BEAMS + n]
+    sin_a = k[_K_BEAMS + n : _K_BEAMS + 2 * n]
+    hts = scratch[:n]
+    free = scratch[n : 3 * n].reshape((n, 2))
+    npts, nfree, bad, ox, oy = _scan_kernel(
+        ranges, cos_a, sin_a, x, y, rot_a, k[_K_LEVER:_K_LIMITS], k[_K_LIMITS:_K_GRID], pts,
+        hts, free,
+    )  # fmt: skip
+    if bad >= 0:
+        return bad, 0, x, y, th, next_id
+    c = math.cos(th)
+    s = math.sin(th)
+    points = pts[:npts]
+    gp = k[_K_GRID:_K_WINDOW]
+    if valid:
+        wp = np.array([x, y, c, s, k[_K_WINDOW], k[_K_WINDOW + 1], k[_K_WINDOW + 2]])
+        origin = np.array([ox, oy])
+        _update_kernel(
+            counts, logodds, p8, gp, wp, k[_K_LOGODDS:_K_CROP], min_seen, min_returns,
+            origin, points, free[:nfree], scans,
+        )  # fmt: skip
+    sc = np.array([ox, oy, th, dt, x, y, c, s, 1.0 if valid else 0.0])
+    next_id = _tracker_kernel(
+        points, ranges, sc, gp, k[_K_DETECT:_K_KALMAN], k[_K_KALMAN:_K_CLIP],
+        k[_K_CLIP:_K_BEAMS], det, iw, fw, hk, hv, tracks, obstacles, next_id,
+    )  # fmt: skip
+    sp = np.array([x, y, c, s, k[_K_CROP], k[_K_CROP]])
+    if mode == 0:
+        _gather_kernel(p8, gp, sp, crop)
+    else:
+        no_f32 = np.empty((0, 0), dtype=np.float32)
+        _sample_kernel(counts, logodds, gp, sp, mode, min_seen, min_returns, scans, crop, no_f32)
+    return -1, npts, x, y, th, next_id
+
+
 class PerceptionResult(NamedTuple):
     """What one perception step produces (fresh arrays)."""
 
@@ -1736,20 +1902,36 @@ class PerceptionPipeline:
         self.tracker = ObstacleTracker(
             TrackerConfig() if tracker is None else tracker, spec, config.lidar
         )
-        lid = config.lidar
-        self._cos, self._sin = _beam_trig(lid)
-        self._lever = np.array([lid.mount_x, -lid.mount_y, 0.0])
-        self._limits = _scan_limits(lid, config.vehicle, None)
-        self._n = lid.n_beams
-        g = config.grid
-        self._window = (
-            0.5 * g.local_length,
-            0.5 * g.local_width,
-            0.5 * g.local_length if g.placement == "forward" else 0.0,
-        )
-        self._crop_h = -0.5 * g.crop_size * spec.cell
-        self._mode = _NORMALISATION_CODE[g.normalisation]
+        self._n = config.lidar.n_beams
+        self._mode = _NORMALISATION_CODE[config.grid.normalisation]
         self._dt = config.dt
+        self._scratch = np.empty(3 * self._n)
+        self._consts = self._pack_constants()
+
+    def _pack_constants(self) -> NDArray[np.float64]:
+        """The constants of :func:`_pipeline_kernel` in its ``_K_*`` layout."""
+        cfg = self.config
+        lid, g, gn = cfg.lidar, cfg.grid, cfg.gnss
+        cos_a, sin_a = _beam_trig(lid)
+        parts = [
+            self.plane.params,
+            [gn.antenna_x, -gn.antenna_y, -gn.antenna_h],
+            [lid.mount_x, -lid.mount_y, 0.0],
+            _scan_limits(lid, cfg.vehicle, None),
+            self.grid._gp,
+            [0.5 * g.local_length, 0.5 * g.local_width],
+            [0.5 * g.local_length if g.placement == "forward" else 0.0],
+            self.grid._lp,
+            [-0.5 * g.crop_size * self.grid.spec.cell],
+            self.tracker._dp,
+            self.tracker._kp,
+            _OBSTACLE_CLIP,
+            cos_a,
+            sin_a,
+        ]
+        k = np.concatenate([np.asarray(p, dtype=np.float64) for p in parts])
+        assert k.shape[0] == _K_BEAMS + 2 * self._n
+        return k
 
     @property
     def spec(self) -> GridSpec:
@@ -1762,8 +1944,10 @@ class PerceptionPipeline:
             self.grid.reset()
         else:
             self.grid = OccupancyGrid(spec, self.config.grid)
-            self._crop_h = -0.5 * self.config.grid.crop_size * spec.cell
-        self.tracker.reset(self.grid.spec)
+            self.tracker.reset(spec)
+            self._consts = self._pack_constants()
+            return
+        self.tracker.reset()
 
     def step(
         self, ranges: ArrayLike, fix: GnssFix, attitude: Attitude, dt: float | None = None
@@ -1787,57 +1971,33 @@ class PerceptionPipeline:
         r = _validate_ranges(ranges, self._n)
         roll, pitch, yaw = _check_attitude(attitude)
         step_dt = self._dt if dt is None else _check_dt(dt)
-        rot_t = _rotation_tuple(roll, pitch, yaw)
-        pose = _estimate(fix, rot_t, yaw, self.config.gnss, self.plane)
-        x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+        lat, lon, h = float(fix.lat_deg), float(fix.lon_deg), float(fix.h)
+        if not (-90.0 <= lat <= 90.0 and math.isfinite(lon) and math.isfinite(h)):
+            self.plane.to_enu(lat, lon, h)  # raises, naming the bad value
+        valid = bool(fix.valid)
+        grid, tracker = self.grid, self.tracker
+        if valid:
+            grid.scans += 1
         n = self._n
         pts = np.empty((n, 2))
-        hts = np.empty(n)
-        free = np.empty((n, 2))
-        npts, nfree, bad, ox, oy = _scan_kernel(
-            r,
-            self._cos,
-            self._sin,
-            x,
-            y,
-            np.array(rot_t),
-            self._lever,
-            self._limits,
-            pts,
-            hts,
-            free,
-        )
-        if bad >= 0:
-            _raise_bad_range(r, bad)
-        points = pts[:npts]
-        grid = self.grid
-        c, s = math.cos(th), math.sin(th)
-        if fix.valid:
-            hx, hy, off = self._window
-            grid._update(
-                points, free[:nfree], np.array([ox, oy]), np.array([x, y, c, s, hx, hy, off])
-            )
-        obstacles = self.tracker._pipeline_step(
-            points, r, np.array([ox, oy, th, step_dt, x, y, c, s, 1.0 if fix.valid else 0.0])
-        )
         size = self.config.grid.crop_size
-        crop = np.zeros((1, size, size), dtype=np.uint8)
-        _sample_kernel(
-            grid._counts,
-            grid.logodds,
-            grid._gp,
-            np.array([x, y, c, s, self._crop_h, self._crop_h]),
-            self._mode,
-            self.config.grid.min_seen,
-            self.config.grid.min_returns,
-            grid.scans,
-            crop,
-            _EMPTY_F32,
-        )
-        return PerceptionResult(pose, crop, points, bool(fix.valid), obstacles)
+        crop = np.empty((1, size, size), dtype=np.uint8)
+        obstacles = np.empty(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
+        status, npts, x, y, th, tracker._next_id = _pipeline_kernel(
+            r, lat, lon, h, valid, roll, pitch, yaw, step_dt, self._consts, self._scratch,
+            grid._counts, grid.logodds, grid._p8, grid.cfg.min_seen, grid.cfg.min_returns,
+            grid.scans, self._mode, tracker._det, tracker._iw, tracker._fw, *tracker._hash,
+            tracker._tracks, tracker._next_id, pts, crop, obstacles,
+        )  # fmt: skip
+        if status != -1:
+            if valid:
+                grid.scans -= 1
+            if status == -2:
+                self.plane.to_enu(lat, lon, h)  # raises, naming the distance
+                raise ValueError(f"fix={fix!r} is beyond the tangent plane's max_distance")
+            _raise_bad_range(r, status)
+        return PerceptionResult(np.array([x, y, th]), crop, pts[:npts], valid, obstacles)
 
-
-_EMPTY_F32 = np.zeros((0, 0), dtype=np.float32)
 
 __all__ = [
     "MAX_GRID_CELLS",
