@@ -26,7 +26,8 @@ def decode_action(action: object, vehicle: VehicleParams) -> tuple[float, float]
         ValueError: if the action is not two numbers or holds NaN or ±inf.
     """
     if isinstance(action, np.ndarray) and action.shape == (2,):
-        a0, a1 = float(action[0]), float(action[1])
+        a0, a1 = action.tolist()
+        a0, a1 = float(a0), float(a1)  # complex or object arrays fail here, clearly
     else:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):

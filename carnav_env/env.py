@@ -132,6 +132,8 @@ class CarNavEnv(gym.Env):
         self.perception: perception_mod.PerceptionPipeline | None = None
         self.last_scan_points = np.zeros((0, 2))
         self._use_rk4 = config.integrator == "rk4"
+        v = config.vehicle
+        self._max_dv = v.max_accel * config.dt if math.isfinite(v.max_accel) else None
 
     # ------------------------------------------------------------------ gym API
     def reset(
@@ -179,9 +181,8 @@ class CarNavEnv(gym.Env):
         cfg = self.config
         veh = cfg.vehicle
         u1, steer_rate = decode_action(action, veh)
-        if math.isfinite(veh.max_accel):
-            dv = veh.max_accel * cfg.dt
-            u1 = min(max(u1, self._speed - dv), self._speed + dv)
+        if self._max_dv is not None:
+            u1 = min(max(u1, self._speed - self._max_dv), self._speed + self._max_dv)
 
         states, centres = integrate_with_centres(
             self._vstate,
@@ -202,21 +203,23 @@ class CarNavEnv(gym.Env):
             self._collision = True
         else:
             k = cfg.substeps - 1
-        self._vstate = states[k].copy()
-        turns = round(self._vstate[2] / (2 * math.pi))
+        vstate = states[k]
+        turns = round(float(vstate[2]) / (2 * math.pi))
         if turns:  # keep θ (and β with it) bounded; φ = β − θ is unchanged
-            self._vstate[2:] -= 2 * math.pi * turns
-        self._pose = centres[k].copy()
-        self._pose[2] = self._vstate[2]
+            vstate[2:] -= 2 * math.pi * turns
+        self._vstate = vstate.copy()
+        x, y, theta, beta = vstate.tolist()
+        cx, cy, _ = centres[k].tolist()
+        self._pose = np.array([cx, cy, theta])
         self._sim_time += (k + 1) * cfg.physics_dt
         self._speed = u1
-        self._steer = wrap_angle(float(self._vstate[3] - self._vstate[2]))
+        self._steer = wrap_angle(beta - theta)
 
         prev_distance = self._distance
         if self._dynamic:
             self._target = self.layout.target_at(self._sim_time)
             self._geometry = self.layout.geometry_at(self._sim_time, self._static_geometry)
-        self._distance = float(math.dist(self._pose[:2], self._target))
+        self._distance = math.hypot(cx - self._target[0], cy - self._target[1])
         self._goal = self._distance <= cfg.goal_tolerance and not self._collision
 
         obs = self._observe()
@@ -290,7 +293,7 @@ class CarNavEnv(gym.Env):
             "collision": self._collision,
             "goal_reached": self._goal,
             "distance_to_goal": self._distance,
-            "target": np.array(self._target, dtype=np.float64),
+            "target": np.array(self._target, dtype=np.float64),  # a copy
             "sim_time": self._sim_time,
             "reward_terms": terms,
         }

@@ -297,6 +297,33 @@ def geodetic_to_enu_kernel(
     return e, n, u, math.sqrt(e * e + n * n) <= params[12]
 
 
+@numba.njit(cache=True, nogil=True)
+def _enu_to_ecef_kernel(e, n, u, params):  # noqa: D103
+    # Inverse of the rotation in geodetic_to_enu_kernel (its transpose), plus the origin.
+    x = params[3] * e + params[6] * n + params[9] * u + params[0]
+    y = params[4] * e + params[7] * n + params[10] * u + params[1]
+    z = params[5] * e + params[8] * n + params[11] * u + params[2]
+    return x, y, z
+
+
+@numba.njit(cache=True, nogil=True)
+def _ecef_to_geodetic_kernel(x, y, z, p):  # noqa: D103
+    # Bowring's method, three iterations (as ecef_to_geodetic); p = hypot(x, y).
+    beta = math.atan2(z, (1.0 - WGS84_F) * p)
+    phi = 0.0
+    for _ in range(3):
+        sb = math.sin(beta)
+        cb = math.cos(beta)
+        phi = math.atan2(
+            z + WGS84_EP2 * WGS84_B * sb * sb * sb, p - WGS84_E2 * WGS84_A * cb * cb * cb
+        )
+        beta = math.atan2((1.0 - WGS84_F) * math.sin(phi), math.cos(phi))
+    sp = math.sin(phi)
+    cp = math.cos(phi)
+    h = p * cp + z * sp - WGS84_A * math.sqrt(1.0 - WGS84_E2 * sp * sp)
+    return math.degrees(phi), math.degrees(math.atan2(y, x)), h
+
+
 class TangentPlane:
     """A fixed ENU tangent plane with a fast scalar path (the per-step hot path).
 
@@ -374,22 +401,10 @@ class TangentPlane:
         if not math.isfinite(u):
             raise ValueError(f"u={u!r} must be finite")
         self._check_distance(e, n)
-        r = self._r
-        x = r[0] * e + r[3] * n + r[6] * u + self._p0[0]
-        y = r[1] * e + r[4] * n + r[7] * u + self._p0[1]
-        z = r[2] * e + r[5] * n + r[8] * u + self._p0[2]
-        p = math.hypot(x, y)
-        beta = math.atan2(z, (1.0 - WGS84_F) * p)
-        phi = 0.0
-        for _ in range(3):
-            sb, cb = math.sin(beta), math.cos(beta)
-            phi = math.atan2(
-                z + WGS84_EP2 * WGS84_B * sb * sb * sb, p - WGS84_E2 * WGS84_A * cb * cb * cb
-            )
-            beta = math.atan2((1.0 - WGS84_F) * math.sin(phi), math.cos(phi))
-        sp, cp = math.sin(phi), math.cos(phi)
-        h = p * cp + z * sp - WGS84_A * math.sqrt(1.0 - WGS84_E2 * sp * sp)
-        return math.degrees(phi), math.degrees(math.atan2(y, x)), h
+        x, y, z = _enu_to_ecef_kernel(float(e), float(n), float(u), self.params)
+        # math.hypot here, not in the kernel: CPython's is correctly rounded, libm's
+        # (which numba calls) is not, and the fix must not depend on which ran.
+        return _ecef_to_geodetic_kernel(x, y, z, math.hypot(x, y))
 
     def __repr__(self) -> str:
         return f"TangentPlane(origin={self.origin}, max_distance={self.max_distance})"

@@ -149,7 +149,8 @@ def body_to_tangent(
 
 
 def _check_attitude(attitude: Attitude) -> tuple[float, float, float]:
-    roll, pitch, yaw = (float(v) for v in attitude)
+    roll, pitch, yaw = attitude
+    roll, pitch, yaw = float(roll), float(pitch), float(yaw)
     if not (math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)):
         raise ValueError(f"attitude={attitude!r} must be finite")
     return roll, pitch, yaw
@@ -267,6 +268,13 @@ def _scan_limits(
 
 
 def _validate_ranges(ranges: ArrayLike, n_beams: int) -> NDArray:
+    if (
+        type(ranges) is np.ndarray
+        and ranges.dtype == np.float32
+        and ranges.shape == (n_beams,)
+        and ranges.flags.c_contiguous
+    ):
+        return ranges  # the simulated scan: nothing to convert
     r = np.asarray(ranges)
     if r.dtype not in (np.float32, np.float64):
         r = r.astype(np.float64)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pymunk
 from numpy.typing import NDArray
@@ -23,6 +24,43 @@ OBSTACLE_CATEGORY = 0b01
 _RAY_FILTER = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS() ^ CAR_CATEGORY)
 
 
+@numba.njit(cache=True, nogil=True)
+def _clear_of_obstacles(x, y, reach, circles, edges, poly_start):  # noqa: D103
+    # Conservative broad phase: True when no static obstacle comes within ``reach`` of
+    # (x, y). circles (n, 3) discs; edges (m, 4) segments: first every polygon's edges
+    # (polygon p owns edges[poly_start[p]:poly_start[p + 1]], counter-clockwise), then
+    # the walls. A point inside a convex polygon is caught by its edge signs.
+    for i in range(circles.shape[0]):
+        dx = x - circles[i, 0]
+        dy = y - circles[i, 1]
+        if math.sqrt(dx * dx + dy * dy) - circles[i, 2] <= reach:
+            return False
+    for i in range(edges.shape[0]):
+        ax = edges[i, 0]
+        ay = edges[i, 1]
+        ex = edges[i, 2] - ax
+        ey = edges[i, 3] - ay
+        ee = ex * ex + ey * ey
+        t = 0.0
+        if ee > 0.0:
+            t = min(max(((x - ax) * ex + (y - ay) * ey) / ee, 0.0), 1.0)
+        dx = x - (ax + t * ex)
+        dy = y - (ay + t * ey)
+        if math.sqrt(dx * dx + dy * dy) <= reach:
+            return False
+    for p in range(poly_start.shape[0] - 1):
+        inside = True
+        for i in range(poly_start[p], poly_start[p + 1]):
+            ex = edges[i, 2] - edges[i, 0]
+            ey = edges[i, 3] - edges[i, 1]
+            if ex * (y - edges[i, 1]) - ey * (x - edges[i, 0]) < 0.0:
+                inside = False
+                break
+        if inside:
+            return False
+    return True
+
+
 class World:
     """A pymunk space holding the obstacles of one :class:`Layout` and the car footprint."""
 
@@ -30,12 +68,18 @@ class World:
         """Create the space and the car's kinematic body (no obstacles yet)."""
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
-        self.car_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        self.car_shape = pymunk.Poly.create_box(self.car_body, (vehicle.length, vehicle.width))
-        self.car_shape.filter = pymunk.ShapeFilter(categories=CAR_CATEGORY)
-        self.space.add(self.car_body, self.car_shape)
+        self._car_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self._car_shape = pymunk.Poly.create_box(self._car_body, (vehicle.length, vehicle.width))
+        self._car_shape.filter = pymunk.ShapeFilter(categories=CAR_CATEGORY)
+        self.space.add(self._car_body, self._car_shape)
+        # Car pose not yet given to pymunk (set before the next query): a broad-phase
+        # miss then costs no pymunk property writes.
+        self._pending_pose: tuple[float, float, float] | None = None
         self._obstacles: list[pymunk.Shape] = []
         self._mover_bodies: list[pymunk.Body] = []
+        self._bp_circles = np.zeros((0, 3))
+        self._bp_edges = np.zeros((0, 4))
+        self._bp_poly_start = np.zeros(1, dtype=np.int64)
         self._reach = math.hypot(0.5 * vehicle.length, 0.5 * vehicle.width)
 
     def set_layout(self, layout: Layout, walls: bool) -> None:
@@ -51,6 +95,14 @@ class World:
         if walls:
             for x0, y0, x1, y1 in layout.wall_segments():
                 shapes.append(pymunk.Segment(static, (x0, y0), (x1, y1), 0.0))
+        # The same static obstacles as arrays, for the compiled broad phase.
+        edges = [np.roll(p, -1, axis=0) for p in layout.polygons]
+        segs = [np.hstack([p, q]) for p, q in zip(layout.polygons, edges, strict=True)]
+        if walls:
+            segs.append(layout.wall_segments())
+        self._bp_circles = np.ascontiguousarray(layout.circles, dtype=np.float64).reshape(-1, 3)
+        self._bp_edges = np.ascontiguousarray(np.vstack(segs) if segs else np.zeros((0, 4)))
+        self._bp_poly_start = np.cumsum([0] + [len(p) for p in layout.polygons]).astype(np.int64)
         bodies: list[pymunk.Body] = []
         for m in layout.movers:
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -77,12 +129,18 @@ class World:
 
     def set_car_pose(self, x: float, y: float, heading: float) -> None:
         """Move the car's body (its centre) to (x, y) with heading [rad]."""
-        self.car_body.position = (x, y)
-        self.car_body.angle = heading
+        self._pending_pose = None
+        self._car_body.position = (x, y)
+        self._car_body.angle = heading
+
+    def _sync_car(self) -> None:
+        if self._pending_pose is not None:
+            self.set_car_pose(*self._pending_pose)
 
     def in_collision(self) -> bool:
         """Whether the car footprint at its current pose overlaps any obstacle."""
-        return bool(self.space.shape_query(self.car_shape))
+        self._sync_car()
+        return bool(self.space.shape_query(self._car_shape))
 
     def first_collision(
         self,
@@ -97,9 +155,9 @@ class World:
         its first pose (e.g. |u1|·T); it is computed when not given. The car (and
         movers) are left at the colliding instant, or at the last one if none collides.
         """
-        body = self.car_body
+        body = self._car_body
         query = self.space.shape_query
-        shape = self.car_shape
+        shape = self._car_shape
         movers = mover_centres is not None and len(self._mover_bodies) > 0
         if not movers:
             # Broad phase: nothing within the footprint's reach of the swept poses.
@@ -108,11 +166,18 @@ class World:
                 d = centre_poses[:, :2] - centre_poses[0, :2]
                 sweep = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
             reach = self._reach + sweep + 1e-6
-            if self.space.point_query_nearest((x0, y0), reach, _RAY_FILTER) is None:
-                last = centre_poses[-1]
-                body.position = (last[0], last[1])
-                body.angle = last[2]
+            if _clear_of_obstacles(
+                float(x0),
+                float(y0),
+                reach,
+                self._bp_circles,
+                self._bp_edges,
+                self._bp_poly_start,
+            ):
+                x, y, th = centre_poses[-1].tolist()
+                self._pending_pose = (x, y, th)
                 return -1
+        self._pending_pose = None
         for k in range(centre_poses.shape[0]):
             if movers:
                 self.set_movers(mover_centres[k])

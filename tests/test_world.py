@@ -99,3 +99,30 @@ def test_broad_phase_agrees_with_checking_every_pose():
         disagreements += fast != brute
         hits += brute >= 0
     assert disagreements == 0 and hits > 50
+
+
+def test_compiled_broad_phase_equals_pymunk_nearest_distance():
+    """The broad phase's "clear" is exactly pymunk's nearest distance > reach."""
+    from carnav_env.scenarios import make_scenario
+    from carnav_env.world import _RAY_FILTER, _clear_of_obstacles
+
+    rng = np.random.default_rng(3)
+    world = World(P)
+    layout = make_scenario("random", difficulty=1.0).sample(rng)
+    world.set_layout(layout, walls=True)
+    assert len(layout.polygons) > 0 and len(layout.circles) > 0
+    x0, y0, x1, y1 = layout.bounds
+    clear_count = 0
+    for _ in range(4000):
+        x, y = rng.uniform(x0 - 2, x1 + 2), rng.uniform(y0 - 2, y1 + 2)
+        reach = rng.uniform(0.2, 3.0)
+        hit = world.space.point_query_nearest((x, y), 100.0, _RAY_FILTER)
+        d = 100.0 if hit is None else hit.distance  # negative inside a shape
+        if abs(d - reach) < 1e-9:
+            continue
+        clear = _clear_of_obstacles(
+            x, y, reach, world._bp_circles, world._bp_edges, world._bp_poly_start
+        )
+        assert clear == (d > reach), (x, y, reach, d)
+        clear_count += clear
+    assert 500 < clear_count < 3500
