@@ -42,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
             continue
         for row_name, value, unit in mod.bench(args.quick):
             rows.append((name.rsplit(".", 1)[-1], row_name, float(value), unit))
-            print(f"{rows[-1][0]:<18} {row_name:<52} {value:>12.4g} {unit}", flush=True)
+            shown = f"{value:>12,.0f}" if abs(value) >= 1000 else f"{value:>12.4g}"
+            print(f"{rows[-1][0]:<18} {row_name:<52} {shown} {unit}", flush=True)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(

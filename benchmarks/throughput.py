@@ -1,9 +1,11 @@
 """Env throughput: steps/s of ``CarNav-v0`` (random actions, auto-reset, no rendering).
 
-Figures: single process through ``gymnasium.make`` at 181 and 361 beams, a
-2-worker ``AsyncVectorEnv`` and an 8-env ``SyncVectorEnv`` (total steps/s), the
-median reset time, and the resident memory one env adds to a process. Also a
-per-part breakdown of one step (what dominates it).
+Figures: single process through ``gymnasium.make`` at 181 and 361 beams (the median
+and the best of 10 timed blocks of one run: these 2-core virtual machines are shared,
+and a noisy neighbour slows whole blocks by 20–40 %), a 2-worker ``AsyncVectorEnv`` and
+an 8-env ``SyncVectorEnv`` (total steps/s), the median reset time, and the resident
+memory one env adds to a process. Also a per-part breakdown of one step (what dominates
+it).
 """
 
 from __future__ import annotations
@@ -25,9 +27,20 @@ def _config(n_beams: int) -> CarNavConfig:
 
 
 def env_steps_per_second(
-    n_beams: int = 181, steps: int = 20_000, scenario: str = "random", seed: int = 0
-) -> float:
-    """Single-process steps/s through ``gym.make`` with auto-reset on episode end."""
+    n_beams: int = 181,
+    steps: int = 20_000,
+    scenario: str = "random",
+    seed: int = 0,
+    blocks: int = 10,
+) -> tuple[float, float]:
+    """Single-process steps/s through ``gym.make`` with auto-reset on episode end.
+
+    One run of ``steps`` random actions, timed in ``blocks`` equal blocks.
+
+    Returns:
+        ``(median, best)`` block rate [steps/s]. The median is the figure to quote; the
+        best block shows what the code does when the (shared, virtual) machine is quiet.
+    """
     env = gym.make("CarNav-v0", scenario=scenario, config=_config(n_beams))
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1, 1, (4096, 2)).astype(np.float32)
@@ -37,14 +50,19 @@ def env_steps_per_second(
         if term or trunc:
             env.reset()
     gc.collect()
-    t0 = time.perf_counter()
-    for i in range(steps):
-        _, _, term, trunc, _ = env.step(actions[i & 4095])
-        if term or trunc:
-            env.reset()
-    dt = time.perf_counter() - t0
+    per_block = max(steps // blocks, 1)
+    rates = []
+    i = 0
+    for _ in range(blocks):
+        t0 = time.perf_counter()
+        for _ in range(per_block):
+            _, _, term, trunc, _ = env.step(actions[i & 4095])
+            i += 1
+            if term or trunc:
+                env.reset()
+        rates.append(per_block / (time.perf_counter() - t0))
     env.close()
-    return steps / dt
+    return statistics.median(rates), max(rates)
 
 
 def vector_steps_per_second(
@@ -182,12 +200,10 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
     """Rows for ``carnav bench``."""
     steps = 3000 if quick else 20_000
     rows: list[tuple[str, float, str]] = []
-    rows.append(
-        ("CarNav-v0 steps/s, 181 beams, 1 process", env_steps_per_second(181, steps), "1/s")
-    )
-    rows.append(
-        ("CarNav-v0 steps/s, 361 beams, 1 process", env_steps_per_second(361, steps), "1/s")
-    )
+    for beams in (181, 361):
+        median, best = env_steps_per_second(beams, steps)
+        rows.append((f"CarNav-v0 steps/s, {beams} beams, 1 process, median", median, "1/s"))
+        rows.append((f"CarNav-v0 steps/s, {beams} beams, 1 process, best block", best, "1/s"))
     rows.append(
         ("AsyncVectorEnv 2 workers, 181 beams (total)", vector_steps_per_second(2, "async"), "1/s")
     )

@@ -11,7 +11,7 @@ import functools
 import math
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from carnav_env.config import LidarConfig
 from carnav_env.raycast import WorldGeometry, cast_fan
@@ -37,6 +37,27 @@ def scanner_origin(pose: NDArray[np.float64], cfg: LidarConfig) -> tuple[float, 
     x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
     c, s = math.cos(th), math.sin(th)
     return x + c * cfg.mount_x - s * cfg.mount_y, y + s * cfg.mount_x + c * cfg.mount_y
+
+
+def check_ranges(ranges: ArrayLike, n_beams: int) -> NDArray:
+    """A scan as a contiguous float32/float64 ``(n_beams,)`` array (no copy when it is one).
+
+    Raises:
+        ValueError: a scan of another shape.
+    """
+    if (
+        type(ranges) is np.ndarray
+        and ranges.dtype == np.float32
+        and ranges.shape == (n_beams,)
+        and ranges.flags.c_contiguous
+    ):
+        return ranges  # the simulated scan: nothing to convert
+    r = np.asarray(ranges)
+    if r.dtype not in (np.float32, np.float64):
+        r = r.astype(np.float64)
+    if r.ndim != 1 or r.shape[0] != n_beams:
+        raise ValueError(f"ranges must have shape ({n_beams},), got {r.shape}")
+    return np.ascontiguousarray(r)
 
 
 def lidar_scan(
