@@ -31,6 +31,7 @@ BENCH_MODULES: list[str] = [
     "benchmarks.recorder_bench",
     "benchmarks.perception_bench",
     "benchmarks.hw_cmd",
+    "benchmarks.peers",
 ]
 """Modules whose ``bench(quick)`` rows ``carnav bench`` prints."""
 

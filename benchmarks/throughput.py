@@ -147,8 +147,13 @@ def resident_memory_mb(n_envs: int = 5) -> tuple[float, float]:
 
 
 def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
-    """Median µs of the parts of one step: physics, lidar, perception, full step."""
+    """Median µs of each part of one ``CarNav-v0`` step, and of the whole step.
+
+    The parts are timed one by one on the env's current state (a random layout, the car
+    at its start pose), so they are each a little cheaper than inside a running step.
+    """
     from carnav_env import sensors
+    from carnav_env.observation import assemble_observation
     from carnav_env.vehicle import integrate_with_centres
 
     env = gym.make("CarNav-v0", scenario="random", config=_config(n_beams))
@@ -176,13 +181,45 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
             cfg.substeps,
             True,
         )
-        base._world.first_collision(centres)
+        base._world.first_collision(centres, sweep=0.5 * veh.max_speed * cfg.dt)
 
     pose = base._pose
+    ranges = sensors.lidar_scan(pose, base._geometry, cfg.lidar)
+    gnss_state = base._gnss_state
+
+    def gnss_imu():
+        sensors.gnss_fix(pose, cfg.gnss, gnss_state, base._sim_time, base.np_random)
+        sensors.imu_attitude(pose, cfg.imu, base.np_random)
+
+    fix, _ = sensors.gnss_fix(pose, cfg.gnss, gnss_state, base._sim_time, base.np_random)
+    attitude = sensors.imu_attitude(pose, cfg.imu, base.np_random)
+    result = base.perception.step(ranges, fix, attitude)
+
+    def observation():
+        assemble_observation(
+            ranges,
+            result.pose,
+            result.crop,
+            base._target,
+            0.0,
+            0.0,
+            cfg,
+            base._state_low,
+            base._state_high,
+            (0.0, 0.0),
+            result.obstacles,
+        )
+
     out = {
-        "physics (RK4 + pymunk contacts, per decision)": timeit(physics),
-        "lidar scan": timeit(lambda: sensors.lidar_scan(pose, base._geometry, cfg.lidar)),
-        "observe (sensors + perception + obs)": timeit(base._observe),
+        "physics (RK4 x5 + broad phase, per decision)": timeit(physics),
+        "lidar scan (compiled ray caster)": timeit(
+            lambda: sensors.lidar_scan(pose, base._geometry, cfg.lidar)
+        ),
+        "GNSS + IMU simulation": timeit(gnss_imu),
+        "perception (pose, scan, grid, tracks, crop)": timeit(
+            lambda: base.perception.step(ranges, fix, attitude)
+        ),
+        "observation dict": timeit(observation),
     }
     a = np.zeros(2, dtype=np.float32)
 
@@ -191,7 +228,7 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
         if term or trunc:
             env.reset()
 
-    out["full step through gym.make"] = timeit(full)
+    out["full step through gym.make (car at rest)"] = timeit(full)
     env.close()
     return out
 

@@ -771,29 +771,6 @@ class ObstacleTracker:
         _report_kernel(self._tracks, self._kp[4], x, y, c, s, OBSTACLE_CLIP, out)
         return out
 
-    def _pipeline_step(self, pts, ranges, sc) -> NDArray[np.float32]:
-        """Detect (when ``sc[8] > 0``), filter and report in one compiled call."""
-        if self._det.shape[0] < pts.shape[0]:
-            self._scratch(pts.shape[0])
-        out = np.empty(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
-        self._next_id = _tracker_kernel(
-            pts,
-            ranges,
-            sc,
-            self._gp,
-            self._dp,
-            self._kp,
-            OBSTACLE_CLIP,
-            self._det,
-            self._iw,
-            self._fw,
-            *self._hash,
-            self._tracks,
-            out,
-            self._next_id,
-        )
-        return out
-
 
 _NO_VIEW = np.zeros(8)
 _NO_RANGES = np.zeros(0)

@@ -576,6 +576,49 @@ def test_pipeline_is_deterministic_and_noise_degrades_gracefully():
     assert 0.01 < np.median(err) < 0.15  # 5 cm per axis → Rayleigh median ≈ 5.9 cm
 
 
+@pytest.mark.parametrize("normalisation", ["seen", "scans", "logodds"])
+def test_one_call_pipeline_equals_its_public_parts(normalisation):
+    """PerceptionPipeline.step (one compiled call) = estimate_pose, scan_to_world,
+    OccupancyGrid.update, ObstacleTracker.update/observation and OccupancyGrid.crop."""
+    from carnav_env.perception import ObstacleTracker, TrackerConfig
+
+    cfg = CarNavConfig(
+        lidar=LidarConfig(range_noise_std=0.02, mount_x=0.3),
+        gnss=GnssConfig(noise_std=0.05, antenna_x=-0.2, antenna_h=1.1, fix_loss_prob=0.2),
+        imu=ImuConfig(noise_std=0.005),
+        grid=GridConfig(normalisation=normalisation, min_seen=2),
+    )
+    rng = np.random.default_rng(5)
+    spec = GridSpec.covering((-10.0, -10.0, 12.0, 10.0), cfg.grid)
+    pp = PerceptionPipeline(cfg, spec)
+    grid = OccupancyGrid(spec, cfg.grid)
+    tracker = ObstacleTracker(TrackerConfig(), spec, cfg.lidar)
+    state, lost = None, 0
+    for k in range(60):
+        pose = np.array([-4.0 + 0.1 * k, -2.5 + 0.02 * k, 0.4 - 0.008 * k])
+        ranges = lidar_scan(pose, WORLD, cfg.lidar, rng)
+        fix, state = gnss_fix(pose, cfg.gnss, state, 0.05 * k, rng)
+        att = imu_attitude(pose, cfg.imu, rng)
+        res = pp.step(ranges, fix, att)
+        est = estimate_pose(fix, att, cfg.gnss)
+        scan = scan_to_world(ranges, est, cfg.lidar, cfg.vehicle, att.roll, att.pitch)
+        if fix.valid:
+            grid.update(scan, est)
+            tracker.update(scan.points, scan.origin, est[2], ranges, cfg.dt)
+        else:
+            lost += 1
+            tracker.coast(cfg.dt)
+        assert np.array_equal(res.pose, est)
+        assert np.array_equal(res.points, scan.points)
+        assert res.updated == fix.valid
+        assert np.array_equal(res.crop, grid.crop(est))
+        assert np.array_equal(res.obstacles, tracker.observation(est))
+    assert 3 < lost < 30
+    for name in ("hits", "seen", "returns", "logodds"):
+        assert np.array_equal(getattr(pp.grid, name), getattr(grid, name)), name
+    assert pp.grid.scans == grid.scans and pp.grid.hits.sum() > 50
+
+
 def test_pipeline_bad_inputs():
     cfg = CarNavConfig()
     pp = PerceptionPipeline(cfg, GridSpec(-20, -20, 0.5, 80, 80))
