@@ -244,6 +244,14 @@ def _update_kernel(counts, logodds, p8, gp, wp, lp, min_seen, min_returns, origi
     hy = wp[5] + 0.75 * cell
     shx = wp[4] - 0.7072 * cell
     shy = wp[5] - 0.7072 * cell
+    # The fast path's margins (m): far above rounding, far below a cell.
+    fx = shx - 1e-6
+    fy = shy - 1e-6
+    g_lo_x = x_min + 1e-6
+    g_hi_x = x_max - 1e-6
+    g_lo_y = y_min + 1e-6
+    g_hi_y = y_max - 1e-6
+    inner_start = abs(qx0) < fx and abs(qy0) < fy and g_lo_x < ox < g_hi_x and g_lo_y < oy < g_hi_y
     n_pts = pts.shape[0]
     for k in range(n_pts + free.shape[0]):
         is_hit = k < n_pts
@@ -257,15 +265,28 @@ def _update_kernel(counts, logodds, p8, gp, wp, lp, min_seen, min_returns, origi
         dy = ey - oy
         dqx = c * dx + s * dy
         dqy = -s * dx + c * dy
-        t0, t1 = _clip_box(qx0, dqx, -hx, hx, qy0, dqy, -hy, hy, 0.0, 1.0)
-        t0, t1 = _clip_box(ox, dx, x_min, x_max, oy, dy, y_min, y_max, t0, t1)
-        if t0 >= t1:
-            continue
-        # Where the beam runs inside the window shrunk by a cell half-diagonal, every
-        # cell it crosses has its centre inside the window: no membership test there.
-        ua, ub = _clip_box(qx0, dqx, -shx, shx, qy0, dqy, -shy, shy, 0.0, 1.0)
-        ua = (ua - t0) / (t1 - t0)
-        ub = (ub - t0) / (t1 - t0)
+        if (
+            inner_start
+            and abs(qx0 + dqx) < fx
+            and abs(qy0 + dqy) < fy
+            and (g_lo_x < ex < g_hi_x and g_lo_y < ey < g_hi_y)
+        ):
+            # Both ends well inside the shrunk window and the grid: the clips below
+            # would return exactly (0, 1) for all three boxes.
+            t0 = 0.0
+            t1 = 1.0
+            ua = 0.0
+            ub = 1.0
+        else:
+            t0, t1 = _clip_box(qx0, dqx, -hx, hx, qy0, dqy, -hy, hy, 0.0, 1.0)
+            t0, t1 = _clip_box(ox, dx, x_min, x_max, oy, dy, y_min, y_max, t0, t1)
+            if t0 >= t1:
+                continue
+            # Where the beam runs inside the window shrunk by a cell half-diagonal, every
+            # cell it crosses has its centre inside the window: no membership test there.
+            ua, ub = _clip_box(qx0, dqx, -shx, shx, qy0, dqy, -shy, shy, 0.0, 1.0)
+            ua = (ua - t0) / (t1 - t0)
+            ub = (ub - t0) / (t1 - t0)
         whole = t1 >= 1.0
         if t0 <= 0.0:
             gx0 = (ox - x_min) / cell
