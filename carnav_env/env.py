@@ -208,7 +208,7 @@ class CarNavEnv(gym.Env):
         if turns:  # keep θ (and β with it) bounded; φ = β − θ is unchanged
             vstate[2:] -= 2 * math.pi * turns
         self._vstate = vstate.copy()
-        x, y, theta, beta = vstate.tolist()
+        theta, beta = vstate[2:].tolist()
         cx, cy, _ = centres[k].tolist()
         self._pose = np.array([cx, cy, theta])
         self._sim_time += (k + 1) * cfg.physics_dt

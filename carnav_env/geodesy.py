@@ -339,7 +339,7 @@ class TangentPlane:
         max_distance: Largest accepted horizontal distance from the origin [m].
     """
 
-    __slots__ = ("origin", "max_distance", "params", "_p0", "_r")
+    __slots__ = ("origin", "max_distance", "params")
 
     def __init__(
         self,
@@ -360,9 +360,9 @@ class TangentPlane:
         """Origin (lat [deg], lon [deg], h [m])."""
         self.max_distance = float(max_distance)
         """Largest accepted horizontal distance from the origin [m]."""
-        self._p0 = tuple(float(v) for v in geodetic_to_ecef(*self.origin))
-        self._r = tuple(float(v) for v in tangent_rotation(*self.origin[:2], "enu").ravel())
-        self.params = np.array([*self._p0, *self._r, self.max_distance])
+        p0 = np.asarray(geodetic_to_ecef(*self.origin), dtype=np.float64).ravel()
+        rot = tangent_rotation(*self.origin[:2], "enu").ravel()
+        self.params = np.concatenate([p0, rot, [self.max_distance]])
         """``(13,)`` origin ECEF, ENU rotation (row-major) and ``max_distance``, for
         :func:`geodetic_to_enu_kernel`."""
         self.params.flags.writeable = False
@@ -402,8 +402,8 @@ class TangentPlane:
             raise ValueError(f"u={u!r} must be finite")
         self._check_distance(e, n)
         x, y, z = _enu_to_ecef_kernel(float(e), float(n), float(u), self.params)
-        # math.hypot here, not in the kernel: CPython's is correctly rounded, libm's
-        # (which numba calls) is not, and the fix must not depend on which ran.
+        # math.hypot here, not in the kernel: CPython's and libm's (which numba calls)
+        # round differently in about 0.5 % of cases; CPython's keeps every fix as before.
         return _ecef_to_geodetic_kernel(x, y, z, math.hypot(x, y))
 
     def __repr__(self) -> str:

@@ -95,13 +95,11 @@ class World:
         if walls:
             for x0, y0, x1, y1 in layout.wall_segments():
                 shapes.append(pymunk.Segment(static, (x0, y0), (x1, y1), 0.0))
-        # The same static obstacles as arrays, for the compiled broad phase.
-        edges = [np.roll(p, -1, axis=0) for p in layout.polygons]
-        segs = [np.hstack([p, q]) for p, q in zip(layout.polygons, edges, strict=True)]
-        if walls:
-            segs.append(layout.wall_segments())
-        self._bp_circles = np.ascontiguousarray(layout.circles, dtype=np.float64).reshape(-1, 3)
-        self._bp_edges = np.ascontiguousarray(np.vstack(segs) if segs else np.zeros((0, 4)))
+        # The same static obstacles as arrays, for the compiled broad phase: the ray
+        # caster's primitives (every polygon's edges in order, then the walls).
+        geometry = layout.geometry(walls=walls)
+        self._bp_circles = geometry.circles
+        self._bp_edges = geometry.segments
         self._bp_poly_start = np.cumsum([0] + [len(p) for p in layout.polygons]).astype(np.int64)
         bodies: list[pymunk.Body] = []
         for m in layout.movers:
@@ -166,14 +164,18 @@ class World:
                 d = centre_poses[:, :2] - centre_poses[0, :2]
                 sweep = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
             reach = self._reach + sweep + 1e-6
-            if _clear_of_obstacles(
-                float(x0),
-                float(y0),
-                reach,
-                self._bp_circles,
-                self._bp_edges,
-                self._bp_poly_start,
-            ):
+            if self._mover_bodies:  # movers held where they are: pymunk knows them
+                clear = self.space.point_query_nearest((x0, y0), reach, _RAY_FILTER) is None
+            else:
+                clear = _clear_of_obstacles(
+                    float(x0),
+                    float(y0),
+                    reach,
+                    self._bp_circles,
+                    self._bp_edges,
+                    self._bp_poly_start,
+                )
+            if clear:
                 x, y, th = centre_poses[-1].tolist()
                 self._pending_pose = (x, y, th)
                 return -1

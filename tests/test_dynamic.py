@@ -68,6 +68,24 @@ def test_world_detects_collisions_with_movers_at_the_right_time():
     assert t[k] == pytest.approx(4.1, abs=0.011)
 
 
+def test_world_without_mover_times_checks_movers_where_they_stand():
+    """Without mover times, first_collision holds the movers where they stand."""
+    lay = Layout(
+        np.zeros((0, 3)),
+        (),
+        (0, 0, 0),
+        (30, 0),
+        (-10, -10, 40, 10),
+        movers=(Mover(LinearMotion((3.0, 0.0), (0.0, 1.0)), radius=0.5),),
+    )
+    w = World(VehicleParams())
+    w.set_layout(lay, walls=False)  # the mover stands at (3, 0)
+    poses = np.stack([np.linspace(0.0, 2.5, 6), np.zeros(6), np.zeros(6)], axis=1)
+    # The car's front (x + 0.6) meets the disc's edge (2.5) from x = 1.9: pose 4, x = 2.0.
+    assert w.first_collision(poses) == 4
+    assert w.first_collision(poses[:4]) == -1
+
+
 def test_lidar_sees_the_crosser_where_it_is():
     env = gym.make("CarNav-v0", scenario="crossing")
     obs, _ = env.reset(seed=3)
