@@ -472,6 +472,37 @@ def test_crop_equals_independent_nearest_sampling():
     assert view.shape == (60, 60) and view.dtype == np.float32
 
 
+def test_seen_crop_gathers_the_cached_bytes_at_any_pose():
+    """Under ``seen`` the crop reads the byte map the update keeps: it must equal the
+    probability map sampled independently, wherever the car is (edges, outside)."""
+    rng = np.random.default_rng(11)
+    spec = GridSpec(-16.0, -14.0, 0.5, 60, 56)
+    cfg = GridConfig(cell=0.5, min_seen=2, min_returns=2)
+    lidar = LidarConfig(n_beams=181, max_range=25.0)
+    grid = OccupancyGrid(spec, cfg)
+    for _ in range(8):
+        pose = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-math.pi, math.pi)])
+        grid.update(
+            scan_to_world(lidar_scan(pose, WORLD, lidar), pose, lidar, VehicleParams()), pose
+        )
+    p = grid.probability("seen")
+    expected_bytes = np.rint(255.0 * p.astype(np.float64)).astype(np.uint8)
+    assert np.array_equal(grid._p8, expected_bytes) and expected_bytes.max() == 255
+    k = (np.arange(64) + 0.5 - 32) * 0.5
+    xb, yb = np.meshgrid(k, k)
+    for _ in range(60):
+        pose = np.array([rng.uniform(-40, 40), rng.uniform(-40, 40), rng.uniform(-4, 4)])
+        wx = pose[0] + math.cos(pose[2]) * xb - math.sin(pose[2]) * yb
+        wy = pose[1] + math.sin(pose[2]) * xb + math.cos(pose[2]) * yb
+        ix = np.floor((wx - spec.x_min) / spec.cell).astype(int)
+        iy = np.floor((wy - spec.y_min) / spec.cell).astype(int)
+        inside = (ix >= 0) & (ix < spec.nx) & (iy >= 0) & (iy < spec.ny)
+        sampled = np.where(
+            inside, expected_bytes[iy.clip(0, spec.ny - 1), ix.clip(0, spec.nx - 1)], 0
+        )
+        assert np.array_equal(grid.crop(pose)[0], sampled), pose
+
+
 # --------------------------------------------------------------------------- clusters
 def test_clusters_use_8_connectivity_and_split_by_extent():
     spec = GridSpec(0.0, 0.0, 1.0, 30, 30)
