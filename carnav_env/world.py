@@ -125,6 +125,18 @@ class World:
             body.position = (float(c[0]), float(c[1]))
             self.space.reindex_shapes_for_body(body)
 
+    @property
+    def car_body(self) -> pymunk.Body:
+        """The car's kinematic body, at the car's latest pose."""
+        self._sync_car()
+        return self._car_body
+
+    @property
+    def car_shape(self) -> pymunk.Poly:
+        """The car's footprint shape (1.2 m × 0.8 m by default), at the car's latest pose."""
+        self._sync_car()
+        return self._car_shape
+
     def set_car_pose(self, x: float, y: float, heading: float) -> None:
         """Move the car's body (its centre) to (x, y) with heading [rad]."""
         self._pending_pose = None

@@ -126,3 +126,14 @@ def test_compiled_broad_phase_equals_pymunk_nearest_distance():
         assert clear == (d > reach), (x, y, reach, d)
         clear_count += clear
     assert 500 < clear_count < 3500
+
+
+def test_car_body_is_left_at_the_last_pose_after_a_clear_sweep():
+    world = World(P)
+    world.set_layout(_layout(circles=[(8.0, 0.0, 1.0)]), walls=False)
+    poses = np.array([[0.0, 0.0, 0.0], [0.1, 0.02, 0.05], [0.2, 0.05, 0.1]])
+    assert world.first_collision(poses) == -1
+    assert tuple(world.car_body.position) == (0.2, 0.05) and world.car_body.angle == 0.1
+    hit = np.array([[6.0, 0.0, 0.0], [6.5, 0.0, 0.0], [6.9, 0.0, 0.0]])
+    assert world.first_collision(hit) == 1  # front at 6.5 + 0.6 reaches the disc at 7.0
+    assert tuple(world.car_body.position) == (6.5, 0.0)
