@@ -45,6 +45,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import carnav_env  # noqa: F401  (registers the env ids)
 from carnav_env.config import CarNavConfig, load_toml
 from carnav_env.scenarios import Layout, RandomScenario
+from carnav_env.validate import in_range, integer, non_negative
 from controllers.rl import (
     AgentConfig,
     make_model,
@@ -146,13 +147,9 @@ class CurriculumSchedule:
     def __post_init__(self) -> None:
         o = type(self).__name__
         for name in ("start_level", "promote_at", "ramp_fraction"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
-                raise ValueError(f"{o}.{name}={v!r} is invalid: must be in [0, 1]")
-        if not (isinstance(self.level_step, (int, float)) and 0.0 < self.level_step <= 1.0):
-            raise ValueError(f"{o}.level_step={self.level_step!r} is invalid: must be in (0, 1]")
-        if not (isinstance(self.window, int) and self.window >= 1):
-            raise ValueError(f"{o}.window={self.window!r} is invalid: must be an integer >= 1")
+            in_range(o, name, getattr(self, name), 0.0, 1.0)
+        in_range(o, "level_step", self.level_step, 0.0, 1.0, include_lo=False)
+        integer(o, "window", self.window, 1)
 
     def ramp(self, timestep: int, total: int) -> float:
         """Lower bound of the level at ``timestep`` of ``total`` (``start_level`` if off)."""
@@ -371,16 +368,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         o = type(self).__name__
         for name in ("timesteps", "n_envs", "torch_threads"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and v >= 1):
-                raise ValueError(f"{o}.{name}={v!r} is invalid: must be an integer >= 1")
-        if not (isinstance(self.checkpoint_every, int) and self.checkpoint_every >= 0):
-            raise ValueError(f"{o}.checkpoint_every={self.checkpoint_every!r} must be >= 0")
-        if not (isinstance(self.seed, int) and self.seed >= 0):
-            raise ValueError(f"{o}.seed={self.seed!r} is invalid: must be an integer >= 0")
-        mm = self.max_minutes
-        if not (isinstance(mm, (int, float)) and math.isfinite(mm) and mm >= 0):
-            raise ValueError(f"{o}.max_minutes={mm!r} is invalid: must be >= 0")
+            integer(o, name, getattr(self, name), 1)
+        integer(o, "checkpoint_every", self.checkpoint_every, 0)
+        integer(o, "seed", self.seed, 0)
+        non_negative(o, max_minutes=self.max_minutes)
         if self.curriculum and self.scenario != "random":
             raise ValueError(
                 f"{o}.curriculum=True needs scenario='random', got scenario={self.scenario!r}"

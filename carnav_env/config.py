@@ -17,35 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
+from carnav_env.validate import check, finite, non_negative, positive
+
 T = TypeVar("T")
-
-
-def _check(cond: bool, owner: str, name: str, value: object, why: str) -> None:
-    if not cond:
-        raise ValueError(f"{owner}.{name}={value!r} is invalid: {why}")
-
-
-def _finite(owner: str, **values: float) -> None:
-    for name, value in values.items():
-        _check(
-            isinstance(value, (int, float)) and math.isfinite(value),
-            owner,
-            name,
-            value,
-            "must be a finite number",
-        )
-
-
-def _positive(owner: str, **values: float) -> None:
-    _finite(owner, **values)
-    for name, value in values.items():
-        _check(value > 0, owner, name, value, "must be > 0")
-
-
-def _non_negative(owner: str, **values: float) -> None:
-    _finite(owner, **values)
-    for name, value in values.items():
-        _check(value >= 0, owner, name, value, "must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -72,19 +46,19 @@ class VehicleParams:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        _positive(o, length=self.length, width=self.width, wheelbase=self.wheelbase)
-        _positive(o, max_steer_rate=self.max_steer_rate, max_speed=self.max_speed)
-        _check(
+        positive(o, length=self.length, width=self.width, wheelbase=self.wheelbase)
+        positive(o, max_steer_rate=self.max_steer_rate, max_speed=self.max_speed)
+        check(
             0 < self.max_steer < math.pi / 2, o, "max_steer", self.max_steer, "must be in (0, π/2)"
         )
-        _check(
+        check(
             isinstance(self.max_accel, (int, float)) and self.max_accel > 0,
             o,
             "max_accel",
             self.max_accel,
             "must be > 0 (inf for no limit)",
         )
-        _check(
+        check(
             self.wheelbase <= self.length,
             o,
             "wheelbase",
@@ -128,18 +102,18 @@ class LidarConfig:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        _check(
+        check(
             isinstance(self.n_beams, int) and self.n_beams >= 2,
             o,
             "n_beams",
             self.n_beams,
             "must be an integer >= 2",
         )
-        _positive(o, fov=self.fov, max_range=self.max_range)
-        _check(self.fov <= 2 * math.pi, o, "fov", self.fov, "must be <= 2π")
-        _finite(o, mount_x=self.mount_x, mount_y=self.mount_y)
-        _non_negative(o, range_noise_std=self.range_noise_std)
-        _check(
+        positive(o, fov=self.fov, max_range=self.max_range)
+        check(self.fov <= 2 * math.pi, o, "fov", self.fov, "must be <= 2π")
+        finite(o, mount_x=self.mount_x, mount_y=self.mount_y)
+        non_negative(o, range_noise_std=self.range_noise_std)
+        check(
             0.0 <= self.dropout_prob < 1.0,
             o,
             "dropout_prob",
@@ -178,17 +152,17 @@ class GnssConfig:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        _finite(o, origin_lon_deg=self.origin_lon_deg, origin_h=self.origin_h)
-        _check(
+        finite(o, origin_lon_deg=self.origin_lon_deg, origin_h=self.origin_h)
+        check(
             isinstance(self.origin_lat_deg, (int, float)) and -90 < self.origin_lat_deg < 90,
             o,
             "origin_lat_deg",
             self.origin_lat_deg,
             "must be in (-90, 90)",
         )
-        _finite(o, antenna_x=self.antenna_x, antenna_y=self.antenna_y, antenna_h=self.antenna_h)
-        _non_negative(o, noise_std=self.noise_std, rate_hz=self.rate_hz)
-        _check(
+        finite(o, antenna_x=self.antenna_x, antenna_y=self.antenna_y, antenna_h=self.antenna_h)
+        non_negative(o, noise_std=self.noise_std, rate_hz=self.rate_hz)
+        check(
             0.0 <= self.fix_loss_prob < 1.0,
             o,
             "fix_loss_prob",
@@ -210,8 +184,8 @@ class ImuConfig:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        _non_negative(o, noise_std=self.noise_std)
-        _finite(o, yaw_bias=self.yaw_bias, roll_pitch_bias=self.roll_pitch_bias)
+        non_negative(o, noise_std=self.noise_std)
+        finite(o, yaw_bias=self.yaw_bias, roll_pitch_bias=self.roll_pitch_bias)
 
 
 Normalisation = Literal["seen", "scans", "logodds"]
@@ -256,48 +230,48 @@ class GridConfig:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        _positive(o, cell=self.cell, local_length=self.local_length, local_width=self.local_width)
-        _non_negative(o, margin=self.margin)
-        _check(
+        positive(o, cell=self.cell, local_length=self.local_length, local_width=self.local_width)
+        non_negative(o, margin=self.margin)
+        check(
             self.placement in ("centred", "forward"),
             o,
             "placement",
             self.placement,
             "must be 'centred' or 'forward'",
         )
-        _check(
+        check(
             self.normalisation in ("seen", "scans", "logodds"),
             o,
             "normalisation",
             self.normalisation,
             "must be 'seen', 'scans' or 'logodds'",
         )
-        _check(0 < self.threshold <= 1, o, "threshold", self.threshold, "must be in (0, 1]")
-        _check(
+        check(0 < self.threshold <= 1, o, "threshold", self.threshold, "must be in (0, 1]")
+        check(
             isinstance(self.min_seen, int) and self.min_seen >= 1,
             o,
             "min_seen",
             self.min_seen,
             "must be an integer >= 1",
         )
-        _check(self.logodds_occ > 0, o, "logodds_occ", self.logodds_occ, "must be > 0")
-        _check(self.logodds_free < 0, o, "logodds_free", self.logodds_free, "must be < 0")
-        _positive(o, logodds_clip=self.logodds_clip)
-        _check(
+        check(self.logodds_occ > 0, o, "logodds_occ", self.logodds_occ, "must be > 0")
+        check(self.logodds_free < 0, o, "logodds_free", self.logodds_free, "must be < 0")
+        positive(o, logodds_clip=self.logodds_clip)
+        check(
             isinstance(self.crop_size, int) and self.crop_size >= 36,
             o,
             "crop_size",
             self.crop_size,
             "must be an integer >= 36 (SB3's minimum image size)",
         )
-        _check(
+        check(
             isinstance(self.min_returns, int) and self.min_returns >= 1,
             o,
             "min_returns",
             self.min_returns,
             "must be an integer >= 1",
         )
-        _check(
+        check(
             isinstance(self.logodds_threshold, (int, float)) and 0.5 < self.logodds_threshold < 1,
             o,
             "logodds_threshold",
@@ -329,7 +303,7 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        _non_negative(
+        non_negative(
             o,
             progress=self.progress,
             collision=self.collision,
@@ -375,25 +349,25 @@ class CarNavConfig:
             ("reward", RewardConfig),
         ):
             value = getattr(self, name)
-            _check(isinstance(value, cls), o, name, value, f"must be a {cls.__name__}")
-        _positive(o, physics_hz=self.physics_hz, decision_hz=self.decision_hz)
+            check(isinstance(value, cls), o, name, value, f"must be a {cls.__name__}")
+        positive(o, physics_hz=self.physics_hz, decision_hz=self.decision_hz)
         ratio = self.physics_hz / self.decision_hz
-        _check(
+        check(
             abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
             o,
             "decision_hz",
             self.decision_hz,
             f"must divide physics_hz={self.physics_hz}",
         )
-        _check(
+        check(
             self.integrator in ("rk4", "euler"),
             o,
             "integrator",
             self.integrator,
             "must be 'rk4' or 'euler'",
         )
-        _positive(o, goal_tolerance=self.goal_tolerance)
-        _check(
+        positive(o, goal_tolerance=self.goal_tolerance)
+        check(
             isinstance(self.terminate_on_goal, bool),
             o,
             "terminate_on_goal",

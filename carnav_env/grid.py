@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from carnav_env.config import GridConfig
+from carnav_env.validate import check, finite, positive
 
 if TYPE_CHECKING:
     from carnav_env.perception import ScanPoints
@@ -59,16 +60,12 @@ class GridSpec:
     """Number of rows (along y)."""
 
     def __post_init__(self) -> None:
-        for name in ("x_min", "y_min", "cell"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ValueError(f"GridSpec.{name}={v!r} is invalid: must be a finite number")
-        if not self.cell > 0:
-            raise ValueError(f"GridSpec.cell={self.cell!r} is invalid: must be > 0")
+        finite("GridSpec", x_min=self.x_min, y_min=self.y_min)
+        positive("GridSpec", cell=self.cell)
         for name in ("nx", "ny"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, np.integer)) and v >= 1):
-                raise ValueError(f"GridSpec.{name}={v!r} is invalid: must be an integer >= 1")
+            ok = isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1
+            check(ok, "GridSpec", name, v, "must be an integer >= 1")
         if self.nx * self.ny > MAX_GRID_CELLS:
             raise ValueError(
                 f"GridSpec.nx={self.nx!r} × ny={self.ny!r} is invalid: more than "

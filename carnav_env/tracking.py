@@ -32,6 +32,7 @@ from carnav_env.observation import (
     OBSTACLE_SLOTS,
 )
 from carnav_env.sensors import check_ranges
+from carnav_env.validate import in_range, integer, non_negative, positive
 
 _CELL_OFFSET = 1 << 20
 _CELL_STRIDE = 1 << 21
@@ -90,32 +91,21 @@ class TrackerConfig:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        for name in (
-            "max_range",
-            "max_size",
-            "gate",
-            "measurement_std",
-            "initial_speed_std",
-            "occlusion_margin",
-            "max_coast_time",
-        ):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{o}.{name}={v!r} is invalid: must be a finite number > 0")
-        if not (isinstance(self.accel_std, (int, float)) and math.isfinite(self.accel_std)):
-            raise ValueError(f"{o}.accel_std={self.accel_std!r} is invalid: must be finite")
-        if self.accel_std < 0:
-            raise ValueError(f"{o}.accel_std={self.accel_std!r} is invalid: must be >= 0")
+        positive(
+            o,
+            max_range=self.max_range,
+            max_size=self.max_size,
+            gate=self.gate,
+            measurement_std=self.measurement_std,
+            initial_speed_std=self.initial_speed_std,
+            occlusion_margin=self.occlusion_margin,
+            max_coast_time=self.max_coast_time,
+        )
+        non_negative(o, accel_std=self.accel_std)
         for name in ("min_points", "confirm_hits", "max_tracks"):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and v >= 1):
-                raise ValueError(f"{o}.{name}={v!r} is invalid: must be an integer >= 1")
-        if not (isinstance(self.max_misses, int) and self.max_misses >= 0):
-            raise ValueError(
-                f"{o}.max_misses={self.max_misses!r} is invalid: must be an integer >= 0"
-            )
-        if not (isinstance(self.radius_gain, (int, float)) and 0 < self.radius_gain <= 1):
-            raise ValueError(f"{o}.radius_gain={self.radius_gain!r} is invalid: must be in (0, 1]")
+            integer(o, name, getattr(self, name), 1)
+        integer(o, "max_misses", self.max_misses, 0)
+        in_range(o, "radius_gain", self.radius_gain, 0.0, 1.0, include_lo=False)
 
 
 class Track(NamedTuple):

@@ -99,6 +99,7 @@ import rerun.blueprint as rrb
 from numpy.typing import ArrayLike, NDArray
 
 from carnav_env.config import CarNavConfig
+from carnav_env.validate import invalid
 
 __all__ = [
     "FORCE_NAMES",
@@ -155,10 +156,6 @@ class LayoutLike(Protocol):
     bounds: tuple[float, float, float, float]
 
 
-def _bad(owner: str, name: str, value: object, why: str) -> ValueError:
-    return ValueError(f"{owner}.{name}={value!r} is invalid: {why}")
-
-
 @dataclass(frozen=True)
 class RecorderConfig:
     """How much an :class:`EpisodeRecorder` logs and how often it hands data to rerun."""
@@ -185,13 +182,13 @@ class RecorderConfig:
         for name in ("grid_every", "batch_steps"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
-                raise _bad(o, name, v, "must be an integer >= 1")
+                raise invalid(o, name, v, "must be an integer >= 1")
         for name in ("flush_interval_s", "force_scale", "max_arrow_length", "hit_radius"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise _bad(o, name, v, "must be a finite number > 0")
+                raise invalid(o, name, v, "must be a finite number > 0")
         if not isinstance(self.local_hits, bool):
-            raise _bad(o, "local_hits", self.local_hits, "must be a bool")
+            raise invalid(o, "local_hits", self.local_hits, "must be a bool")
 
 
 # --------------------------------------------------------------------------- geometry helpers

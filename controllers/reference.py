@@ -78,6 +78,7 @@ from carnav_env.observation import (
     STATE_INDEX,
     obstacle_rows,
 )
+from carnav_env.validate import invalid
 from controllers.base import Observation, batch_size, episode_starts
 from controllers.local_planner import (
     brake,
@@ -204,20 +205,20 @@ class PotentialFieldConfig:
             value = getattr(self, f.name)
             if f.type == "bool":
                 if not isinstance(value, bool):
-                    raise ValueError(f"{o}.{f.name}={value!r} is invalid: must be a bool")
+                    raise invalid(o, f.name, value, "must be a bool")
                 continue
             if f.name == "jacobian_step" and value is None:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"{o}.{f.name}={value!r} is invalid: must be a number")
+                raise invalid(o, f.name, value, "must be a number")
             if not math.isfinite(value) or value < 0 or (value == 0 and f.name not in _MAY_BE_ZERO):
                 need = ">= 0" if f.name in _MAY_BE_ZERO else "> 0"
-                raise ValueError(f"{o}.{f.name}={value!r} is invalid: must be finite and {need}")
+                raise invalid(o, f.name, value, f"must be finite and {need}")
         for name in ("m_exp", "n_exp", "goal_fade_exponent"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{o}.{name}={getattr(self, name)!r} is invalid: must be >= 1")
+                raise invalid(o, name, getattr(self, name), "must be >= 1")
         if not self.escape_angle < math.pi:
-            raise ValueError(f"{o}.escape_angle={self.escape_angle!r} is invalid: must be < π")
+            raise invalid(o, "escape_angle", self.escape_angle, "must be < π")
 
     @classmethod
     def dynamic(cls, **overrides: Any) -> PotentialFieldConfig:

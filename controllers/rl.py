@@ -43,6 +43,7 @@ from torch import nn
 
 from carnav_env.config import CarNavConfig
 from carnav_env.observation import STATE_FIELDS, STATE_INDEX
+from carnav_env.validate import in_range, integer, invalid
 from controllers.base import Observation
 
 Algo = Literal["ppo", "sac"]
@@ -171,19 +172,6 @@ class CarNavExtractor(BaseFeaturesExtractor):
 
 
 # --------------------------------------------------------------------------- config
-def _positive_int(owner: str, name: str, value: object) -> None:
-    if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
-        raise ValueError(f"{owner}.{name}={value!r} is invalid: must be an integer >= 1")
-
-
-def _in_range(owner: str, name: str, value: object, lo: float, hi: float, incl_lo: bool) -> None:
-    ok = isinstance(value, (int, float)) and math.isfinite(value)
-    ok = ok and (lo <= value if incl_lo else lo < value) and value <= hi
-    if not ok:
-        bracket = "[" if incl_lo else "("
-        raise ValueError(f"{owner}.{name}={value!r} is invalid: must be in {bracket}{lo}, {hi}]")
-
-
 @dataclass(frozen=True)
 class AgentConfig:
     """Network and algorithm settings of an RL agent (PPO defaults after STACK §3, §8.5)."""
@@ -234,11 +222,9 @@ class AgentConfig:
     def __post_init__(self) -> None:
         o = type(self).__name__
         if self.algo not in ALGORITHMS:
-            raise ValueError(
-                f"{o}.algo={self.algo!r} is invalid: must be one of {list(ALGORITHMS)}"
-            )
+            raise invalid(o, "algo", self.algo, f"must be one of {list(ALGORITHMS)}")
         if self.grid is not None and not isinstance(self.grid, bool):
-            raise ValueError(f"{o}.grid={self.grid!r} is invalid: must be a bool or None")
+            raise invalid(o, "grid", self.grid, "must be a bool or None")
         for name in (
             "cnn_dim",
             "batch_size",
@@ -247,26 +233,25 @@ class AgentConfig:
             "buffer_size",
             "train_freq",
         ):
-            _positive_int(o, name, getattr(self, name))
+            integer(o, name, getattr(self, name), 1)
         gs = self.gradient_steps
         if not (isinstance(gs, int) and not isinstance(gs, bool) and (gs >= 1 or gs == -1)):
-            raise ValueError(f"{o}.gradient_steps={gs!r} is invalid: must be >= 1 or -1")
-        if not (isinstance(self.learning_starts, int) and self.learning_starts >= 0):
-            raise ValueError(f"{o}.learning_starts={self.learning_starts!r} must be an int >= 0")
+            raise invalid(o, "gradient_steps", gs, "must be >= 1 or -1")
+        integer(o, "learning_starts", self.learning_starts, 0)
         for name in ("mlp_dims", "net_arch"):
             value = tuple(getattr(self, name))
             if not value or not all(isinstance(v, int) and v >= 1 for v in value):
-                raise ValueError(f"{o}.{name}={value!r} is invalid: must be positive int widths")
+                raise invalid(o, name, value, "must be positive int widths")
             object.__setattr__(self, name, value)
-        _in_range(o, "scan_clip", self.scan_clip, 0.0, math.inf, False)
-        _in_range(o, "goal_scale", self.goal_scale, 0.0, math.inf, False)
-        _in_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, False)
-        _in_range(o, "gamma", self.gamma, 0.0, 1.0, False)
-        _in_range(o, "gae_lambda", self.gae_lambda, 0.0, 1.0, True)
-        _in_range(o, "clip_range", self.clip_range, 0.0, 1.0, False)
-        _in_range(o, "ent_coef", self.ent_coef, 0.0, 1.0, True)
-        _in_range(o, "log_std_init", self.log_std_init, -5.0, 2.0, True)
-        _in_range(o, "tau", self.tau, 0.0, 1.0, False)
+        in_range(o, "scan_clip", self.scan_clip, 0.0, math.inf, False)
+        in_range(o, "goal_scale", self.goal_scale, 0.0, math.inf, False)
+        in_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, False)
+        in_range(o, "gamma", self.gamma, 0.0, 1.0, False)
+        in_range(o, "gae_lambda", self.gae_lambda, 0.0, 1.0, True)
+        in_range(o, "clip_range", self.clip_range, 0.0, 1.0, False)
+        in_range(o, "ent_coef", self.ent_coef, 0.0, 1.0, True)
+        in_range(o, "log_std_init", self.log_std_init, -5.0, 2.0, True)
+        in_range(o, "tau", self.tau, 0.0, 1.0, False)
 
     @property
     def uses_grid(self) -> bool:

@@ -18,26 +18,7 @@ from pathlib import Path
 from typing import Literal
 
 from carnav_env.config import CarNavConfig, from_dict, load_toml
-
-
-def _bad(owner: str, name: str, value: object, why: str) -> ValueError:
-    return ValueError(f"{owner}.{name}={value!r} is invalid: {why}")
-
-
-def _num(value: object) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def _positive(owner: str, **values: object) -> None:
-    for name, v in values.items():
-        if not (_num(v) and math.isfinite(v) and v > 0):  # type: ignore[arg-type]
-            raise _bad(owner, name, v, "must be a finite number > 0")
-
-
-def _positive_or_inf(owner: str, **values: object) -> None:
-    for name, v in values.items():
-        if not (_num(v) and v > 0):  # type: ignore[operator]
-            raise _bad(owner, name, v, "must be > 0 (inf for no limit)")
+from carnav_env.validate import invalid, is_number, positive, positive_or_inf
 
 
 @dataclass(frozen=True)
@@ -70,12 +51,12 @@ class ScannerLink:
     def __post_init__(self) -> None:
         o = type(self).__name__
         if not isinstance(self.host, str) or not self.host:
-            raise _bad(o, "host", self.host, "must be a non-empty string")
+            raise invalid(o, "host", self.host, "must be a non-empty string")
         if not (isinstance(self.port, int) and 0 < self.port < 65536):
-            raise _bad(o, "port", self.port, "must be an int in 1..65535")
+            raise invalid(o, "port", self.port, "must be an int in 1..65535")
         if self.dialect not in ("A", "B"):
-            raise _bad(o, "dialect", self.dialect, "must be 'A' or 'B'")
-        _positive(
+            raise invalid(o, "dialect", self.dialect, "must be 'A' or 'B'")
+        positive(
             o,
             connect_timeout=self.connect_timeout,
             recv_timeout=self.recv_timeout,
@@ -84,11 +65,11 @@ class ScannerLink:
             backoff_max=self.backoff_max,
         )
         if self.backoff_max < self.backoff_initial:
-            raise _bad(o, "backoff_max", self.backoff_max, "must be >= backoff_initial")
-        if not (_num(self.range_min) and self.range_min >= 0):
-            raise _bad(o, "range_min", self.range_min, "must be >= 0")
+            raise invalid(o, "backoff_max", self.backoff_max, "must be >= backoff_initial")
+        if not (is_number(self.range_min) and self.range_min >= 0):
+            raise invalid(o, "range_min", self.range_min, "must be >= 0")
         if self.echo not in (1, 2, 3, 4, 5):
-            raise _bad(o, "echo", self.echo, "must be 1..5")
+            raise invalid(o, "echo", self.echo, "must be 1..5")
 
 
 @dataclass(frozen=True)
@@ -111,10 +92,10 @@ class SerialLink:
     def __post_init__(self) -> None:
         o = type(self).__name__
         if not isinstance(self.port, str) or not self.port:
-            raise _bad(o, "port", self.port, "must be a non-empty device path")
+            raise invalid(o, "port", self.port, "must be a non-empty device path")
         if not (isinstance(self.baudrate, int) and self.baudrate > 0):
-            raise _bad(o, "baudrate", self.baudrate, "must be a positive int")
-        _positive(
+            raise invalid(o, "baudrate", self.baudrate, "must be a positive int")
+        positive(
             o,
             read_timeout=self.read_timeout,
             reply_timeout=self.reply_timeout,
@@ -164,10 +145,10 @@ class ActuatorConfig:
     def __post_init__(self) -> None:
         o = type(self).__name__
         if self.backend not in ("daqmx", "fake"):
-            raise _bad(o, "backend", self.backend, "must be 'daqmx' or 'fake'")
+            raise invalid(o, "backend", self.backend, "must be 'daqmx' or 'fake'")
         if self.speed_reference not in ("rear", "front"):
-            raise _bad(o, "speed_reference", self.speed_reference, "must be 'rear' or 'front'")
-        _positive(
+            raise invalid(o, "speed_reference", self.speed_reference, "must be 'rear' or 'front'")
+        positive(
             o,
             steer_at_10v=self.steer_at_10v,
             speed_at_10v=self.speed_at_10v,
@@ -176,11 +157,11 @@ class ActuatorConfig:
             drive_m_per_rev=self.drive_m_per_rev,
         )
         if self.volt_limit > 10.0:
-            raise _bad(o, "volt_limit", self.volt_limit, "must be <= 10 V (the AO range)")
+            raise invalid(o, "volt_limit", self.volt_limit, "must be <= 10 V (the AO range)")
         for name in ("steer_encoder_ppr", "drive_encoder_ppr"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v > 0):
-                raise _bad(o, name, v, "must be a positive int")
+                raise invalid(o, name, v, "must be a positive int")
 
 
 @dataclass(frozen=True)
@@ -220,7 +201,7 @@ class SafetyConfig:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        _positive(
+        positive(
             o,
             scan_max_age=self.scan_max_age,
             imu_max_age=self.imu_max_age,
@@ -230,22 +211,22 @@ class SafetyConfig:
             degraded_max_time=self.degraded_max_time,
             steer_tracking_time=self.steer_tracking_time,
         )
-        _positive_or_inf(
+        positive_or_inf(
             o,
             brake_decel=self.brake_decel,
             max_lateral_accel=self.max_lateral_accel,
             steer_tracking_error=self.steer_tracking_error,
         )
         if self.gnss_loss not in ("stop", "degrade"):
-            raise _bad(o, "gnss_loss", self.gnss_loss, "must be 'stop' or 'degrade'")
+            raise invalid(o, "gnss_loss", self.gnss_loss, "must be 'stop' or 'degrade'")
         if self.max_reverse_speed is not None and not (
-            _num(self.max_reverse_speed) and self.max_reverse_speed >= 0
+            is_number(self.max_reverse_speed) and self.max_reverse_speed >= 0
         ):
-            raise _bad(o, "max_reverse_speed", self.max_reverse_speed, "must be >= 0 or None")
+            raise invalid(o, "max_reverse_speed", self.max_reverse_speed, "must be >= 0 or None")
         for name in ("resume_ticks", "max_consecutive_overruns"):
             v = getattr(self, name)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
-                raise _bad(o, name, v, "must be an int >= 1")
+                raise invalid(o, name, v, "must be an int >= 1")
 
 
 @dataclass(frozen=True)
@@ -276,27 +257,27 @@ class HwConfig:
             ("safety", SafetyConfig),
         ):
             if not isinstance(getattr(self, name), cls):
-                raise _bad(o, name, getattr(self, name), f"must be a {cls.__name__}")
+                raise invalid(o, name, getattr(self, name), f"must be a {cls.__name__}")
         if self.position_source not in ("nmea", "mip-gps", "mip-nav"):
-            raise _bad(o, "position_source", self.position_source, "nmea, mip-gps or mip-nav")
+            raise invalid(o, "position_source", self.position_source, "nmea, mip-gps or mip-nav")
         t = tuple(self.target)
-        if len(t) != 2 or not all(_num(v) and math.isfinite(v) for v in t):
-            raise _bad(o, "target", self.target, "must be two finite numbers")
+        if len(t) != 2 or not all(is_number(v) and math.isfinite(v) for v in t):
+            raise invalid(o, "target", self.target, "must be two finite numbers")
         b = tuple(self.bounds)
-        if len(b) != 4 or not all(_num(v) and math.isfinite(v) for v in b):
-            raise _bad(o, "bounds", self.bounds, "must be four finite numbers")
+        if len(b) != 4 or not all(is_number(v) and math.isfinite(v) for v in b):
+            raise invalid(o, "bounds", self.bounds, "must be four finite numbers")
         if not (b[2] > b[0] and b[3] > b[1]):
-            raise _bad(o, "bounds", self.bounds, "must be (x_min, y_min, x_max, y_max)")
+            raise invalid(o, "bounds", self.bounds, "must be (x_min, y_min, x_max, y_max)")
         a, v = self.actuators, self.env.vehicle
         if a.steer_at_10v * a.volt_limit / 10.0 < v.max_steer:
-            raise _bad(
+            raise invalid(
                 "ActuatorConfig",
                 "steer_at_10v",
                 a.steer_at_10v,
                 f"±{a.volt_limit} V must reach the vehicle's max_steer={v.max_steer:.4f} rad",
             )
         if a.speed_at_10v * a.volt_limit / 10.0 < v.max_speed:
-            raise _bad(
+            raise invalid(
                 "ActuatorConfig",
                 "speed_at_10v",
                 a.speed_at_10v,
