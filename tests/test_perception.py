@@ -442,6 +442,19 @@ def test_crop_follows_the_observation_convention(heading):
     assert crop.sum() == 255  # the only obstacle; free and unknown cells are 0
 
 
+def nearest_crop(spec, values, pose, unknown, size=64):
+    """The egocentric crop of ``values`` (ny, nx) sampled independently: sample (r, c) at
+    body ((c + 0.5 − S/2)·cell, (r + 0.5 − S/2)·cell), nearest cell, ``unknown`` outside."""
+    k = (np.arange(size) + 0.5 - size / 2) * spec.cell
+    xb, yb = np.meshgrid(k, k)  # columns forward, rows left
+    wx = pose[0] + math.cos(pose[2]) * xb - math.sin(pose[2]) * yb
+    wy = pose[1] + math.sin(pose[2]) * xb + math.cos(pose[2]) * yb
+    ix = np.floor((wx - spec.x_min) / spec.cell).astype(int)
+    iy = np.floor((wy - spec.y_min) / spec.cell).astype(int)
+    inside = (ix >= 0) & (ix < spec.nx) & (iy >= 0) & (iy < spec.ny)
+    return np.where(inside, values[iy.clip(0, spec.ny - 1), ix.clip(0, spec.nx - 1)], unknown)
+
+
 def test_crop_equals_independent_nearest_sampling():
     rng = np.random.default_rng(4)
     spec = GridSpec(-16.0, -14.0, 0.5, 60, 56)
@@ -457,15 +470,7 @@ def test_crop_equals_independent_nearest_sampling():
         p = grid.probability(norm)
         assert 0.0 < p.max() <= 1.0
         pose = np.array([1.3, -0.7, 0.8])
-        k = (np.arange(64) + 0.5 - 32) * 0.5
-        xb, yb = np.meshgrid(k, k)  # columns forward, rows left
-        wx = pose[0] + math.cos(pose[2]) * xb - math.sin(pose[2]) * yb
-        wy = pose[1] + math.sin(pose[2]) * xb + math.cos(pose[2]) * yb
-        ix = np.floor((wx - spec.x_min) / spec.cell).astype(int)
-        iy = np.floor((wy - spec.y_min) / spec.cell).astype(int)
-        inside = (ix >= 0) & (ix < spec.nx) & (iy >= 0) & (iy < spec.ny)
-        unknown = 0.5 if norm == "logodds" else 0.0
-        sampled = np.where(inside, p[iy.clip(0, spec.ny - 1), ix.clip(0, spec.nx - 1)], unknown)
+        sampled = nearest_crop(spec, p, pose, 0.5 if norm == "logodds" else 0.0)
         expected = np.rint(255.0 * sampled.astype(np.float64)).astype(np.uint8)
         assert np.array_equal(grid.crop(pose, normalisation=norm)[0], expected)
     view = grid.local_view(pose)
@@ -488,18 +493,9 @@ def test_seen_crop_gathers_the_cached_bytes_at_any_pose():
     p = grid.probability("seen")
     expected_bytes = np.rint(255.0 * p.astype(np.float64)).astype(np.uint8)
     assert np.array_equal(grid._p8, expected_bytes) and expected_bytes.max() == 255
-    k = (np.arange(64) + 0.5 - 32) * 0.5
-    xb, yb = np.meshgrid(k, k)
     for _ in range(60):
         pose = np.array([rng.uniform(-40, 40), rng.uniform(-40, 40), rng.uniform(-4, 4)])
-        wx = pose[0] + math.cos(pose[2]) * xb - math.sin(pose[2]) * yb
-        wy = pose[1] + math.sin(pose[2]) * xb + math.cos(pose[2]) * yb
-        ix = np.floor((wx - spec.x_min) / spec.cell).astype(int)
-        iy = np.floor((wy - spec.y_min) / spec.cell).astype(int)
-        inside = (ix >= 0) & (ix < spec.nx) & (iy >= 0) & (iy < spec.ny)
-        sampled = np.where(
-            inside, expected_bytes[iy.clip(0, spec.ny - 1), ix.clip(0, spec.nx - 1)], 0
-        )
+        sampled = nearest_crop(spec, expected_bytes, pose, 0)
         assert np.array_equal(grid.crop(pose)[0], sampled), pose
 
 
