@@ -331,8 +331,6 @@ class CarNavConfig:
     """Integrator of the car model."""
     goal_tolerance: float = 0.5
     """The goal is reached when the car centre is within this distance of the target [m]."""
-    boundary_walls: bool = True
-    """Surround the scenario with walls (the global grid's extent)."""
     terminate_on_goal: bool = True
     """End the episode when the goal is reached; False lets it run on (to follow a
     moving target), ``goal_reached`` and the ``goal`` reward then hold on every step

@@ -1,26 +1,47 @@
-"""Planar geometry helpers: angle wrapping and SE(2) transforms (pure, no state).
+"""Planar geometry helpers: angle wrapping, distances and SE(2) transforms (pure, no state).
 
 World frame: x east, y north, heading counter-clockwise from +x (REP-103).
 Body frame: x forward, y left (FLU, planar).
+
+:func:`wrap_angle` and :func:`point_segment_distance` are compiled (numba, inlined
+into the kernels that call them) and callable from Python alike, so every module
+uses the same arithmetic and gets the same bits.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
 def wrap_angle(angle: float) -> float:
-    """Wrap an angle to [-π, π) [rad]."""
+    """Wrap an angle to [-π, π) [rad] (Python's float ``%``, also when compiled).
+
+    Rounding gives π itself for angles within an ulp below −π (an odd multiple).
+    """
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def wrap_angles(angles: ArrayLike) -> NDArray[np.float64]:
-    """Vectorised :func:`wrap_angle`."""
-    a = np.asarray(angles, dtype=np.float64)
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
+@numba.njit(cache=True, nogil=True, inline="always")
+def point_segment_distance(
+    px: float, py: float, ax: float, ay: float, ex: float, ey: float
+) -> float:
+    """Distance from point p to the segment ``a + s·e``, s ∈ [0, 1] [m].
+
+    The nearest point is at ``s = clip((p − a)·e / |e|², 0, 1)`` (``s = 0`` for a
+    zero-length segment); the distance is ``sqrt(dx² + dy²)`` of ``p − (a + s·e)``.
+    """
+    ee = ex * ex + ey * ey
+    s = 0.0
+    if ee > 0.0:
+        s = min(max(((px - ax) * ex + (py - ay) * ey) / ee, 0.0), 1.0)
+    dx = px - (ax + s * ex)
+    dy = py - (ay + s * ey)
+    return math.sqrt(dx * dx + dy * dy)
 
 
 def rotation(theta: float) -> NDArray[np.float64]:

@@ -10,33 +10,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from carnav_env.config import VehicleParams
-from carnav_env.geometry import point_rectangle_distance, rectangle_corners
+from carnav_env.geometry import (
+    point_rectangle_distance,
+    point_segment_distance,
+    rectangle_corners,
+)
 from carnav_env.scenarios import Layout
-
-
-def _segment_distance(p0, p1, q0, q1) -> float:
-    """Distance between segments p0p1 and q0q1 (0 when they cross)."""
-
-    def cross(a, b):
-        return a[0] * b[1] - a[1] * b[0]
-
-    r, s = p1 - p0, q1 - q0
-    denom = cross(r, s)
-    if denom != 0.0:
-        t = cross(q0 - p0, s) / denom
-        u = cross(q0 - p0, r) / denom
-        if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
-            return 0.0
-
-    def point_seg(p, a, b):
-        ab = b - a
-        ll = float(ab @ ab)
-        t = 0.0 if ll == 0.0 else min(max(float((p - a) @ ab) / ll, 0.0), 1.0)
-        return float(np.linalg.norm(p - (a + t * ab)))
-
-    return min(
-        point_seg(p0, q0, q1), point_seg(p1, q0, q1), point_seg(q0, p0, p1), point_seg(q1, p0, p1)
-    )
 
 
 def _inside_convex(point, poly) -> bool:
@@ -64,11 +43,11 @@ def obstacle_clearances(
             out.append(0.0)
             continue
         edges = list(zip(poly, np.roll(poly, -1, axis=0), strict=True))
-        out.append(min(_segment_distance(a, b, c, d) for a, b in rect_edges for c, d in edges))
+        out.append(min(_edge_distance(a, b, c, d) for a, b in rect_edges for c, d in edges))
     if walls:
         for x0, y0, x1, y1 in layout.wall_segments():
             a, b = np.array([x0, y0]), np.array([x1, y1])
-            out.append(min(_segment_distance(a, b, c, d) for c, d in rect_edges))
+            out.append(min(_edge_distance(a, b, c, d) for c, d in rect_edges))
     return np.array(out)
 
 
@@ -85,16 +64,6 @@ def min_clearance(
 
 # ------------------------------------------------- compiled clearance (static layouts)
 @numba.njit(cache=True)
-def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
-    abx, aby = bx - ax, by - ay
-    ll = abx * abx + aby * aby
-    t = 0.0
-    if ll != 0.0:
-        t = min(max(((px - ax) * abx + (py - ay) * aby) / ll, 0.0), 1.0)
-    return math.hypot(px - (ax + t * abx), py - (ay + t * aby))
-
-
-@numba.njit(cache=True)
 def segment_distance(
     p0x: float,
     p0y: float,
@@ -105,7 +74,7 @@ def segment_distance(
     q1x: float,
     q1y: float,
 ) -> float:
-    """Distance between segments p0p1 and q0q1, 0 where they cross (as in carnav_env.metrics)."""
+    """Distance between segments p0p1 and q0q1 [m], 0 where they cross."""
     rx, ry, sx, sy = p1x - p0x, p1y - p0y, q1x - q0x, q1y - q0y
     denom = rx * sy - ry * sx
     if denom != 0.0:
@@ -116,14 +85,18 @@ def segment_distance(
             return 0.0
     return min(
         min(
-            _point_segment(p0x, p0y, q0x, q0y, q1x, q1y),
-            _point_segment(p1x, p1y, q0x, q0y, q1x, q1y),
+            point_segment_distance(p0x, p0y, q0x, q0y, sx, sy),
+            point_segment_distance(p1x, p1y, q0x, q0y, sx, sy),
         ),
         min(
-            _point_segment(q0x, q0y, p0x, p0y, p1x, p1y),
-            _point_segment(q1x, q1y, p0x, p0y, p1x, p1y),
+            point_segment_distance(q0x, q0y, p0x, p0y, rx, ry),
+            point_segment_distance(q1x, q1y, p0x, p0y, rx, ry),
         ),
     )
+
+
+def _edge_distance(p0: NDArray, p1: NDArray, q0: NDArray, q1: NDArray) -> float:
+    return float(segment_distance(*p0, *p1, *q0, *q1))
 
 
 @numba.njit(cache=True)

@@ -15,6 +15,12 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from carnav_env.validate import check, non_negative
+
+
+def _is_real(value: object) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
 
 class Motion(Protocol):
     """A planar trajectory."""
@@ -54,8 +60,10 @@ class LinearMotion:
     """Constant velocity [m/s]."""
 
     def __post_init__(self) -> None:
-        if not all(math.isfinite(v) for v in (*self.origin, *self.velocity_xy)):
-            raise ValueError(f"LinearMotion: non-finite origin or velocity: {self}")
+        for name in ("origin", "velocity_xy"):
+            v = getattr(self, name)
+            ok = np.shape(v) == (2,) and all(_is_real(c) and math.isfinite(c) for c in v)
+            check(ok, "LinearMotion", name, v, "must be two finite numbers")
 
     def position(self, t: ArrayLike) -> NDArray[np.float64]:
         """Origin + v·t."""
@@ -85,15 +93,14 @@ class PathMotion:
         w = np.asarray(self.waypoints, dtype=np.float64).reshape(-1, 2)
         if self.mode == "loop":
             w = np.vstack([w, w[:1]])
-        if w.shape[0] < 2 or not np.all(np.isfinite(w)):
-            raise ValueError(f"PathMotion.waypoints must be >= 2 finite points, got {w}")
+        o = type(self).__name__
+        ok = w.shape[0] >= 2 and bool(np.all(np.isfinite(w)))
+        check(ok, o, "waypoints", w.tolist(), "must be >= 2 finite points")
         seg = np.linalg.norm(np.diff(w, axis=0), axis=1)
-        if np.any(seg <= 0):
-            raise ValueError(f"PathMotion.waypoints has repeated consecutive points: {w}")
-        if not (math.isfinite(self.speed) and self.speed >= 0):
-            raise ValueError(f"PathMotion.speed={self.speed!r} must be finite and >= 0")
-        if self.mode not in ("stop", "loop", "bounce"):
-            raise ValueError(f"PathMotion.mode={self.mode!r} must be stop, loop or bounce")
+        check(bool(np.all(seg > 0)), o, "waypoints", w.tolist(), "has repeated consecutive points")
+        non_negative(o, speed=self.speed)
+        modes = ("stop", "loop", "bounce")
+        check(self.mode in modes, o, "mode", self.mode, "must be stop, loop or bounce")
         object.__setattr__(self, "waypoints", w)
         object.__setattr__(self, "_cum", np.concatenate([[0.0], np.cumsum(seg)]))
 

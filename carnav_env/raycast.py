@@ -18,6 +18,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from carnav_env.geometry import point_segment_distance
+
 
 def _as_array(value: object, cols: int, name: str) -> NDArray[np.float64]:
     arr = np.ascontiguousarray(value, dtype=np.float64).reshape(-1, cols)
@@ -94,17 +96,11 @@ def _cast(ox, oy, angles, max_range, circles, segments, out):  # noqa: D103
     keep_s = np.empty(ns, dtype=np.int64)
     ks = 0
     for i in range(ns):
-        ax = segments[i, 0] - ox
-        ay = segments[i, 1] - oy
         ex = segments[i, 2] - segments[i, 0]
         ey = segments[i, 3] - segments[i, 1]
-        ee = ex * ex + ey * ey
-        u = 0.0
-        if ee > 0.0:
-            u = min(max(-(ax * ex + ay * ey) / ee, 0.0), 1.0)
-        px = ax + u * ex
-        py = ay + u * ey
-        if np.sqrt(px * px + py * py) <= max_range:
+        ax = segments[i, 0] - ox
+        ay = segments[i, 1] - oy
+        if point_segment_distance(0.0, 0.0, ax, ay, ex, ey) <= max_range:
             keep_s[ks] = i
             ks += 1
     for b in range(nb):
@@ -219,14 +215,8 @@ def _cast_uniform(ox, oy, a0, inc, n, max_range, circles, segments, out):  # noq
         ey = segments[i, 3] - y0
         wx = x0 - ox
         wy = y0 - oy
-        # nearest point of the segment: cull beyond max_range
-        ee = ex * ex + ey * ey
-        u = 0.0
-        if ee > 0.0:
-            u = min(max(-(wx * ex + wy * ey) / ee, 0.0), 1.0)
-        px = wx + u * ex
-        py = wy + u * ey
-        if np.sqrt(px * px + py * py) > max_range:
+        # nearest point of the segment (relative to the origin): cull beyond max_range
+        if point_segment_distance(0.0, 0.0, wx, wy, ex, ey) > max_range:
             continue
         al0 = np.arctan2(wy, wx)
         al1 = np.arctan2(wy + ey, wx + ex)

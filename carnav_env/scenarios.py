@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from carnav_env.motion import LinearMotion, Motion, PathMotion, random_walk
 from carnav_env.raycast import WorldGeometry
+from carnav_env.validate import at_least, check, in_range, integer, non_negative, positive
 
 
 def box_polygon(cx: float, cy: float, sx: float, sy: float, angle: float = 0.0) -> NDArray:
@@ -48,11 +49,8 @@ class Mover:
     def __post_init__(self) -> None:
         is_disc = self.radius > 0
         is_box = self.size[0] > 0 and self.size[1] > 0
-        if is_disc == is_box:
-            raise ValueError(
-                f"Mover: give either radius > 0 (disc) or size > 0 (box), got "
-                f"radius={self.radius!r}, size={self.size!r}"
-            )
+        why = f"give either radius > 0 (disc) or size > 0 (box), not both (size={self.size!r})"
+        check(is_disc != is_box, "Mover", "radius", self.radius, why)
 
     @property
     def is_disc(self) -> bool:
@@ -93,16 +91,14 @@ class Layout:
         circles = np.asarray(self.circles, dtype=np.float64).reshape(-1, 3)
         object.__setattr__(self, "circles", circles)
         polys = tuple(np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in self.polygons)
-        for p in polys:
-            if p.shape[0] < 3:
-                raise ValueError(f"Layout.polygons: a polygon needs >= 3 vertices, got {p}")
+        for i, p in enumerate(polys):
+            check(p.shape[0] >= 3, "Layout", f"polygons[{i}]", p.tolist(), "needs >= 3 vertices")
             area2 = float(np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1]))
-            if area2 <= 0:
-                raise ValueError(f"Layout.polygons: vertices must be counter-clockwise, got {p}")
+            check(area2 > 0, "Layout", f"polygons[{i}]", p.tolist(), "must be counter-clockwise")
         object.__setattr__(self, "polygons", polys)
         x0, y0, x1, y1 = self.bounds
-        if not (x1 > x0 and y1 > y0):
-            raise ValueError(f"Layout.bounds={self.bounds} must be (x_min, y_min, x_max, y_max)")
+        ok = x1 > x0 and y1 > y0
+        check(ok, "Layout", "bounds", self.bounds, "must be (x_min, y_min, x_max, y_max)")
 
     def wall_segments(self) -> NDArray[np.float64]:
         """The four boundary-wall segments (4, 4) on :attr:`bounds`."""
@@ -173,8 +169,7 @@ class PaperScenario:
     """Radius of both discs [m] (not stated in the paper; 0.5–3 m all work)."""
 
     def __post_init__(self) -> None:
-        if not (self.obstacle_radius > 0 and math.isfinite(self.obstacle_radius)):
-            raise ValueError(f"PaperScenario.obstacle_radius={self.obstacle_radius!r} must be > 0")
+        positive(type(self).__name__, obstacle_radius=self.obstacle_radius)
 
     def sample(self, rng: np.random.Generator) -> Layout:
         """The fixed layout (the rng is unused)."""
@@ -238,13 +233,10 @@ class EmptyScenario:
     """Largest |bearing| of the target seen from the start pose [rad]."""
 
     def __post_init__(self) -> None:
-        if not (0 < self.min_distance <= self.max_distance):
-            raise ValueError(
-                f"EmptyScenario: need 0 < min_distance={self.min_distance!r} "
-                f"<= max_distance={self.max_distance!r}"
-            )
-        if not (0 <= self.max_bearing <= math.pi):
-            raise ValueError(f"EmptyScenario.max_bearing={self.max_bearing!r} must be in [0, π]")
+        o = type(self).__name__
+        positive(o, min_distance=self.min_distance)
+        at_least(o, "max_distance", self.max_distance, "min_distance", self.min_distance)
+        in_range(o, "max_bearing", self.max_bearing, 0.0, math.pi)
 
     def sample(self, rng: np.random.Generator) -> Layout:
         """Start at the origin facing east; the target at a sampled distance and bearing."""
@@ -283,22 +275,14 @@ class RandomScenario:
     """Put boundary walls round the arena."""
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.difficulty <= 1.0):
-            raise ValueError(f"RandomScenario.difficulty={self.difficulty!r} must be in [0, 1]")
-        if not (0 <= self.min_obstacles <= self.max_obstacles):
-            raise ValueError(
-                f"RandomScenario: need 0 <= min_obstacles={self.min_obstacles!r} "
-                f"<= max_obstacles={self.max_obstacles!r}"
-            )
-        if not (0 < self.min_distance <= self.max_distance):
-            raise ValueError(
-                f"RandomScenario: need 0 < min_distance={self.min_distance!r} "
-                f"<= max_distance={self.max_distance!r}"
-            )
-        if not (0.0 <= self.box_fraction <= 1.0):
-            raise ValueError(f"RandomScenario.box_fraction={self.box_fraction!r} must be in [0, 1]")
-        if not (self.clearance >= 0):
-            raise ValueError(f"RandomScenario.clearance={self.clearance!r} must be >= 0")
+        o = type(self).__name__
+        in_range(o, "difficulty", self.difficulty, 0.0, 1.0)
+        integer(o, "min_obstacles", self.min_obstacles, 0)
+        integer(o, "max_obstacles", self.max_obstacles, self.min_obstacles)
+        positive(o, min_distance=self.min_distance)
+        at_least(o, "max_distance", self.max_distance, "min_distance", self.min_distance)
+        in_range(o, "box_fraction", self.box_fraction, 0.0, 1.0)
+        non_negative(o, clearance=self.clearance)
 
     def sample(self, rng: np.random.Generator) -> Layout:
         """Draw start, target and obstacles."""

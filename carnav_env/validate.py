@@ -58,6 +58,12 @@ def integer(owner: str, name: str, value: object, minimum: int) -> None:
     check(ok, owner, name, value, f"must be an integer >= {minimum}")
 
 
+def at_least(owner: str, name: str, value: object, lo_name: str, lo: float) -> None:
+    """``value`` is a finite number >= the setting ``lo_name`` (whose value is ``lo``)."""
+    ok = is_number(value) and math.isfinite(value) and value >= lo  # type: ignore[arg-type,operator]
+    check(ok, owner, name, value, f"must be a finite number >= {lo_name}={lo!r}")
+
+
 def in_range(
     owner: str, name: str, value: object, lo: float, hi: float, include_lo: bool = True
 ) -> None:
@@ -76,5 +82,6 @@ __all__ = [
     "non_negative",
     "positive_or_inf",
     "integer",
+    "at_least",
     "in_range",
 ]

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from carnav_env.config import VehicleParams
+from carnav_env.geometry import wrap_angle
 
 X, Y, THETA, BETA = 0, 1, 2, 3
 
@@ -108,7 +109,7 @@ def rear_axle_point(state: NDArray[np.float64], params: VehicleParams) -> NDArra
 
 def steering_angle(state: NDArray[np.float64]) -> float:
     """Steering angle φ = β − θ [rad], wrapped to [-π, π)."""
-    return (float(state[BETA] - state[THETA]) + math.pi) % (2 * math.pi) - math.pi
+    return wrap_angle(float(state[BETA] - state[THETA]))
 
 
 def state_from_centre(

@@ -17,6 +17,7 @@ import pymunk
 from numpy.typing import NDArray
 
 from carnav_env.config import VehicleParams
+from carnav_env.geometry import point_segment_distance
 from carnav_env.scenarios import Layout
 
 CAR_CATEGORY = 0b10
@@ -38,15 +39,7 @@ def _clear_of_obstacles(x, y, reach, circles, edges, poly_start):  # noqa: D103
     for i in range(edges.shape[0]):
         ax = edges[i, 0]
         ay = edges[i, 1]
-        ex = edges[i, 2] - ax
-        ey = edges[i, 3] - ay
-        ee = ex * ex + ey * ey
-        t = 0.0
-        if ee > 0.0:
-            t = min(max(((x - ax) * ex + (y - ay) * ey) / ee, 0.0), 1.0)
-        dx = x - (ax + t * ex)
-        dy = y - (ay + t * ey)
-        if math.sqrt(dx * dx + dy * dy) <= reach:
+        if point_segment_distance(x, y, ax, ay, edges[i, 2] - ax, edges[i, 3] - ay) <= reach:
             return False
     for p in range(poly_start.shape[0] - 1):
         inside = True
