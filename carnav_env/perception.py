@@ -20,8 +20,12 @@ Scan to world (Eqns 3–4, ALGORITHMS §1.4)
 Grid and tracks
     :class:`PerceptionPipeline` integrates each scan into the occupancy grid of
     :mod:`carnav_env.grid` (§2) and the obstacle tracks of :mod:`carnav_env.tracking`
-    (issue 8), then crops the grid around the estimated pose, all in one compiled call.
-    ``GridSpec``, ``OccupancyGrid``, ``TrackerConfig`` and friends are re-exported here.
+    (issue 8), then crops the grid around the estimated pose, all in one compiled call
+    that hands the grid's and the tracker's public kernel states to their compiled
+    entry points (:func:`~carnav_env.grid_kernels.integrate_scan`,
+    :func:`~carnav_env.grid_kernels.read_crop`, :func:`~carnav_env.tracking.track_scan`).
+    ``GridSpec``, ``OccupancyGrid``, ``ScanPoints``, ``TrackerConfig`` and friends are
+    re-exported here.
 
 Hot parts are numba kernels (``cache=True``, no fastmath); everything is
 deterministic and draws no random numbers.
@@ -39,33 +43,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from carnav_env.config import CarNavConfig, GnssConfig, LidarConfig, VehicleParams
 from carnav_env.geodesy import TangentPlane, geodetic_to_enu_kernel
-from carnav_env.grid import (
-    MAX_GRID_CELLS,
-    NORMALISATION_CODE,
-    Cluster,
-    GridSpec,
-    OccupancyGrid,
-    _gather_kernel,
-    _sample_kernel,
-    _update_kernel,
-)
+from carnav_env.geometry import wrap_angle
+from carnav_env.grid import MAX_GRID_CELLS, Cluster, GridSpec, OccupancyGrid
+from carnav_env.grid_kernels import integrate_scan, read_crop
 from carnav_env.observation import OBSTACLE_FIELDS, OBSTACLE_SLOTS
-from carnav_env.sensors import (
-    Attitude,
-    GnssFix,
-    beam_angles,
-    check_ranges,
-    tangent_plane,
-    yaw_to_heading,
-)
-from carnav_env.tracking import (
-    OBSTACLE_CLIP,
-    ObstacleTracker,
-    Track,
-    TrackerConfig,
-    _tracker_kernel,
-    check_dt,
-)
+from carnav_env.sensors import beam_angles, check_ranges, tangent_plane, yaw_to_heading
+from carnav_env.tracking import ObstacleTracker, Track, TrackerConfig, check_dt, track_scan
+from carnav_env.types import Attitude, GnssFix, PackedLayout, ScanPoints
 
 
 # --------------------------------------------------------------------------- Eqn 4 maths
@@ -195,19 +179,6 @@ def estimate_pose(
 
 
 # --------------------------------------------------------------------------- scan to world
-class ScanPoints(NamedTuple):
-    """One scan mapped to the planar world frame (fresh arrays)."""
-
-    points: NDArray[np.float64]
-    """``(K, 2)`` world positions of the valid returns [m]."""
-    heights: NDArray[np.float64]
-    """``(K,)`` height of each return above the car-centre ground point [m]."""
-    free_ends: NDArray[np.float64]
-    """``(F, 2)`` world endpoints of the no-echo beams, at maximum range [m]."""
-    origin: NDArray[np.float64]
-    """``(2,)`` world position of the scanner (start of every beam) [m]."""
-
-
 @numba.njit(cache=True, nogil=True)
 def _scan_kernel(ranges, cos_a, sin_a, cx, cy, rot, lever, limits, pts, hts, free):  # noqa: D103
     # lever = d_s in FRD; limits = (max_range, half_len, half_wid, band_lo, band_hi, use_band)
@@ -335,86 +306,65 @@ def scan_to_world(
 
 
 # --------------------------------------------------------------------------- pipeline
-@numba.njit(cache=True, nogil=True, inline="always")
-def _wrap(angle):  # noqa: D103
-    # geometry.wrap_angle, compiled (same arithmetic, same result).
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+PIPELINE_CONSTANTS = PackedLayout(
+    ("plane", 13), ("antenna", 3), ("lever", 3), ("limits", 6), tail="beams"
+)
+"""Blocks of the pipeline's packed constants (one array: each array argument of a
+compiled call costs about 0.1 µs to dispatch): the tangent plane's parameters
+(:attr:`TangentPlane.params`), the GNSS antenna and scanner lever arms in body FRD
+[m], the scan limits (:func:`scan_to_world`), then the tail: cos, then sin, of the
+body-frame beam angles. The grid and the tracker keep their own constants in their
+kernel states."""
 
-
-# Layout of the pipeline's packed constants (one array: each array argument of a
-# compiled call costs about 0.1 µs to dispatch). Offsets into PerceptionPipeline._consts.
-_K_PLANE = 0  # 13: TangentPlane.params
-_K_ANTENNA = 13  # 3: GNSS antenna lever arm, body FRD [m]
-_K_LEVER = 16  # 3: scanner lever arm d_s, body FRD [m]
-_K_LIMITS = 19  # 6: _scan_limits
-_K_GRID = 25  # 3: grid (x_min, y_min, cell)
-_K_WINDOW = 28  # 3: local window (L_x/2, L_y/2, o_x)
-_K_LOGODDS = 31  # 3: (l_occ, l_free, l_clip)
-_K_CROP = 34  # 1: body offset of the crop's first sample, −S·cell/2 [m]
-_K_DETECT = 35  # 8: tracker detection parameters (ObstacleTracker._dp)
-_K_KALMAN = 43  # 8: tracker filter parameters (ObstacleTracker._kp)
-_K_CLIP = 51  # 3: OBSTACLE_CLIP
-_K_BEAMS = 54  # 2n: cos, then sin, of the body-frame beam angles
+_PLANE = PIPELINE_CONSTANTS.start("plane")
+_ANTENNA = PIPELINE_CONSTANTS.start("antenna")
+_LEVER = PIPELINE_CONSTANTS.start("lever")
+_LIMITS = PIPELINE_CONSTANTS.start("limits")
+_BEAMS = PIPELINE_CONSTANTS.start("beams")
 
 
 @numba.njit(cache=True, nogil=True)
 def _pipeline_kernel(  # noqa: D103
-    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, counts, logodds, p8,
-    min_seen, min_returns, scans, mode, det, iw, fw, hk, hv, tracks, next_id, pts, crop,
+    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
     obstacles,
 ):  # fmt: skip
     # One PerceptionPipeline.step in one call: pose (Eqns 1–2 and the lever arm), scan
     # to world (Eqns 3–4), grid update (if valid), tracker, crop. k = the packed
-    # constants (_K_*), scratch = (3n,) float64 (heights, then no-echo endpoints).
-    # Returns (status, npts, x, y, θ, next_id): status −1 is success, −2 a fix beyond
-    # the tangent plane's max_distance, b >= 0 an invalid range in beam b.
+    # constants (PIPELINE_CONSTANTS), scratch = (3n,) float64 (heights, then no-echo
+    # endpoints); grid and tracker are the kernel states of the grid and the tracker.
+    # Returns (status, npts, x, y, θ): status −1 is success, −2 a fix beyond the
+    # tangent plane's max_distance, b >= 0 an invalid range in beam b.
     n = ranges.shape[0]
     rot = _rotation_tuple(roll, pitch, yaw)
-    e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_K_PLANE:_K_ANTENNA])
+    e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_PLANE:_ANTENNA])
     if not near:
-        return -2, 0, e, nn, 0.0, next_id
-    dx = k[_K_ANTENNA]
-    dy = k[_K_ANTENNA + 1]
-    dz = k[_K_ANTENNA + 2]
+        return -2, 0, e, nn, 0.0
+    dx = k[_ANTENNA]
+    dy = k[_ANTENNA + 1]
+    dz = k[_ANTENNA + 2]
     x = e - (rot[3] * dx + rot[4] * dy + rot[5] * dz)
     y = nn - (rot[0] * dx + rot[1] * dy + rot[2] * dz)
-    th = _wrap(0.5 * math.pi - yaw)
+    th = wrap_angle(0.5 * math.pi - yaw)
     rot_a = np.empty(9)
     for i in range(9):
         rot_a[i] = rot[i]
-    cos_a = k[_K_BEAMS : _K_BEAMS + n]
-    sin_a = k[_K_BEAMS + n : _K_BEAMS + 2 * n]
+    cos_a = k[_BEAMS : _BEAMS + n]
+    sin_a = k[_BEAMS + n : _BEAMS + 2 * n]
     hts = scratch[:n]
     free = scratch[n : 3 * n].reshape((n, 2))
     npts, nfree, bad, ox, oy = _scan_kernel(
-        ranges, cos_a, sin_a, x, y, rot_a, k[_K_LEVER:_K_LIMITS], k[_K_LIMITS:_K_GRID], pts,
-        hts, free,
-    )  # fmt: skip
+        ranges, cos_a, sin_a, x, y, rot_a, k[_LEVER:_LIMITS], k[_LIMITS:_BEAMS], pts, hts, free
+    )
     if bad >= 0:
-        return bad, 0, x, y, th, next_id
+        return bad, 0, x, y, th
     c = math.cos(th)
     s = math.sin(th)
     points = pts[:npts]
-    gp = k[_K_GRID:_K_WINDOW]
     if valid:
-        wp = np.array([x, y, c, s, k[_K_WINDOW], k[_K_WINDOW + 1], k[_K_WINDOW + 2]])
-        origin = np.array([ox, oy])
-        _update_kernel(
-            counts, logodds, p8, gp, wp, k[_K_LOGODDS:_K_CROP], min_seen, min_returns,
-            origin, points, free[:nfree], scans,
-        )  # fmt: skip
-    sc = np.array([ox, oy, th, dt, x, y, c, s, 1.0 if valid else 0.0])
-    next_id = _tracker_kernel(
-        points, ranges, sc, gp, k[_K_DETECT:_K_KALMAN], k[_K_KALMAN:_K_CLIP],
-        k[_K_CLIP:_K_BEAMS], det, iw, fw, hk, hv, tracks, obstacles, next_id,
-    )  # fmt: skip
-    sp = np.array([x, y, c, s, k[_K_CROP], k[_K_CROP]])
-    if mode == 0:
-        _gather_kernel(p8, gp, sp, crop)
-    else:
-        no_f32 = np.empty((0, 0), dtype=np.float32)
-        _sample_kernel(counts, logodds, gp, sp, mode, min_seen, min_returns, scans, crop, no_f32)
-    return -1, npts, x, y, th, next_id
+        integrate_scan(grid, x, y, c, s, ox, oy, points, free[:nfree])
+    track_scan(tracker, points, ranges, ox, oy, th, dt, valid, x, y, c, s, obstacles)
+    read_crop(grid, x, y, c, s, crop)
+    return -1, npts, x, y, th
 
 
 class PerceptionResult(NamedTuple):
@@ -471,35 +421,17 @@ class PerceptionPipeline:
             TrackerConfig() if tracker is None else tracker, spec, config.lidar
         )
         self._n = config.lidar.n_beams
-        self._mode = NORMALISATION_CODE[config.grid.normalisation]
         self._dt = config.dt
         self._scratch = np.empty(3 * self._n)
-        self._consts = self._pack_constants()
-
-    def _pack_constants(self) -> NDArray[np.float64]:
-        """The constants of :func:`_pipeline_kernel` in its ``_K_*`` layout."""
-        cfg = self.config
-        lid, g, gn = cfg.lidar, cfg.grid, cfg.gnss
+        cfg, lid, gn = config, config.lidar, config.gnss
         cos_a, sin_a = _beam_trig(lid)
-        parts = [
-            self.plane.params,
-            [gn.antenna_x, -gn.antenna_y, -gn.antenna_h],
-            [lid.mount_x, -lid.mount_y, 0.0],
-            _scan_limits(lid, cfg.vehicle, None),
-            self.grid._gp,
-            [0.5 * g.local_length, 0.5 * g.local_width],
-            [0.5 * g.local_length if g.placement == "forward" else 0.0],
-            self.grid._lp,
-            [-0.5 * g.crop_size * self.grid.spec.cell],
-            self.tracker._dp,
-            self.tracker._kp,
-            OBSTACLE_CLIP,
-            cos_a,
-            sin_a,
-        ]
-        k = np.concatenate([np.asarray(p, dtype=np.float64) for p in parts])
-        assert k.shape[0] == _K_BEAMS + 2 * self._n
-        return k
+        self._consts = PIPELINE_CONSTANTS.pack(
+            plane=self.plane.params,
+            antenna=(gn.antenna_x, -gn.antenna_y, -gn.antenna_h),
+            lever=(lid.mount_x, -lid.mount_y, 0.0),
+            limits=_scan_limits(lid, cfg.vehicle, None),
+            beams=np.concatenate([cos_a, sin_a]),
+        )
 
     @property
     def spec(self) -> GridSpec:
@@ -510,12 +442,10 @@ class PerceptionPipeline:
         """Start a new map and drop every track, optionally with a new grid geometry."""
         if spec is None or spec == self.grid.spec:
             self.grid.reset()
+            self.tracker.reset()
         else:
             self.grid = OccupancyGrid(spec, self.config.grid)
             self.tracker.reset(spec)
-            self._consts = self._pack_constants()
-            return
-        self.tracker.reset()
 
     def step(
         self, ranges: ArrayLike, fix: GnssFix, attitude: Attitude, dt: float | None = None
@@ -543,23 +473,16 @@ class PerceptionPipeline:
         if not (-90.0 <= lat <= 90.0 and math.isfinite(lon) and math.isfinite(h)):
             self.plane.to_enu(lat, lon, h)  # raises, naming the bad value
         valid = bool(fix.valid)
-        grid, tracker = self.grid, self.tracker
-        if valid:
-            grid.scans += 1
         n = self._n
         pts = np.empty((n, 2))
         size = self.config.grid.crop_size
         crop = np.empty((1, size, size), dtype=np.uint8)
         obstacles = np.empty(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
-        status, npts, x, y, th, tracker._next_id = _pipeline_kernel(
+        status, npts, x, y, th = _pipeline_kernel(
             r, lat, lon, h, valid, roll, pitch, yaw, step_dt, self._consts, self._scratch,
-            grid._counts, grid.logodds, grid._p8, grid.cfg.min_seen, grid.cfg.min_returns,
-            grid.scans, self._mode, tracker._det, tracker._iw, tracker._fw, *tracker._hash,
-            tracker._tracks, tracker._next_id, pts, crop, obstacles,
+            self.grid.kernel_args, self.tracker.kernel_args, pts, crop, obstacles,
         )  # fmt: skip
         if status != -1:
-            if valid:
-                grid.scans -= 1
             if status == -2:
                 self.plane.to_enu(lat, lon, h)  # raises, naming the distance
                 raise ValueError(f"fix={fix!r} is beyond the tangent plane's max_distance")

@@ -107,35 +107,11 @@ def lidar_scan(
 # back exactly as on the vehicle (carnav_env.perception.estimate_pose).
 
 from dataclasses import dataclass  # noqa: E402
-from typing import NamedTuple  # noqa: E402
 
 from carnav_env.config import GnssConfig, ImuConfig  # noqa: E402
 from carnav_env.geodesy import TangentPlane  # noqa: E402
 from carnav_env.geometry import wrap_angle  # noqa: E402
-
-
-class GnssFix(NamedTuple):
-    """One GNSS receiver output: the antenna's geodetic position and its stamp.
-
-    A lost fix repeats the last measured position with ``valid=False`` and the
-    stamp of that measurement, so ``t − stamp`` (:meth:`age`) grows while the
-    fix is lost; a safety layer stops the vehicle on ``not valid`` or a large age.
-    """
-
-    lat_deg: float
-    """Geodetic latitude of the antenna [deg]."""
-    lon_deg: float
-    """Longitude of the antenna [deg]."""
-    h: float
-    """Ellipsoidal height of the antenna [m]."""
-    stamp: float
-    """Time at which this position was measured [s]."""
-    valid: bool
-    """False when the receiver lost the fix (the position is the held, last one)."""
-
-    def age(self, t: float) -> float:
-        """Seconds since the position was measured, at time ``t`` [s]."""
-        return t - self.stamp
+from carnav_env.types import Attitude, GnssFix  # noqa: E402  (re-exported)
 
 
 @dataclass(frozen=True)
@@ -221,17 +197,6 @@ def gnss_fix(
     lat, lon, h = tangent_plane(cfg).from_enu(e, n, u)
     fix = GnssFix(lat, lon, h, float(t), True)
     return fix, GnssState(fix)
-
-
-class Attitude(NamedTuple):
-    """IMU Euler angles in the IMU's own convention (ZYX, body FRD → NED), radians."""
-
-    roll: float
-    """Roll φ_r about the body x (forward) axis [rad]."""
-    pitch: float
-    """Pitch θ_p about the body y (right) axis [rad]."""
-    yaw: float
-    """Yaw ψ from true north towards east (clockwise seen from above), in [-π, π) [rad]."""
 
 
 def heading_to_yaw(heading: float) -> float:

@@ -3,11 +3,12 @@
 Under ``seen`` (and ``logodds``) a grid cell a mover left decays below τ once seen
 empty about as often as it was hit, so no trail is permanent; but a mover entering
 cells seen empty many times stays below τ there, so the map alone hardly holds
-movers. :class:`ObstacleTracker` therefore clusters each scan's own hit cells (§2.4 B),
-associates them across scans (gated nearest neighbour) and filters each track with a
-constant-velocity Kalman filter in the world frame of the estimated pose; the
-perception pipeline reports the nearest confirmed tracks (position, velocity, radius)
-in the body frame as the observation's ``obstacles``.
+movers. :class:`ObstacleTracker` therefore clusters each scan's own hit cells (§2.4 B,
+:mod:`carnav_env.detection`), associates the clusters across scans (gated nearest
+neighbour) and filters each track with a constant-velocity Kalman filter in the world
+frame of the estimated pose (this module); the perception pipeline reports the
+nearest confirmed tracks (position, velocity, radius) in the body frame as the
+observation's ``obstacles``, through the compiled entry point :func:`track_scan`.
 
 Hot parts are numba kernels (``cache=True``, no fastmath); deterministic, no random draws.
 """
@@ -23,6 +24,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from carnav_env.config import LidarConfig
+from carnav_env.detection import (
+    DETECTION_PARAMS,
+    DetectionScratch,
+    detect_clusters,
+    detection_scratch,
+)
 from carnav_env.grid import GridSpec
 from carnav_env.observation import (
     MAX_OBSTACLE_DISTANCE,
@@ -32,16 +39,31 @@ from carnav_env.observation import (
     OBSTACLE_SLOTS,
 )
 from carnav_env.sensors import check_ranges
+from carnav_env.types import PackedLayout
 from carnav_env.validate import in_range, integer, non_negative, positive
-
-_CELL_OFFSET = 1 << 20
-_CELL_STRIDE = 1 << 21
 
 # Columns of the tracker's state array (one row per track slot).
 _T_X, _T_Y, _T_VX, _T_VY, _T_P00, _T_P01, _T_P11 = 0, 1, 2, 3, 4, 5, 6
 _T_RADIUS, _T_HITS, _T_MISSES, _T_ACTIVE, _T_ID, _T_AGE, _T_USED = 7, 8, 9, 10, 11, 12, 13
 _T_UNSEEN = 14
 _T_FIELDS = 15
+
+TRACKER_PARAMS = PackedLayout(
+    ("lattice", 3), ("detection", DETECTION_PARAMS.size), ("filter", 8), ("sight", 4), ("clip", 3)
+)
+"""Blocks of :attr:`TrackerState.params`: the grid ``lattice`` (x_min, y_min, cell) [m]
+the detections are binned in, the ``detection`` parameters (:data:`DETECTION_PARAMS`),
+the ``filter`` parameters (gate, measurement variance, acceleration variance, initial
+speed variance, confirm hits, max misses, radius gain, max coast time), the ``sight``
+of the scanner (first beam angle, beam increment, max range, occlusion margin) and the
+``clip`` bounds of the observation rows (position, speed, radius)."""
+
+_LATTICE = TRACKER_PARAMS.start("lattice")
+_DETECT = TRACKER_PARAMS.start("detection")
+_FILTER = TRACKER_PARAMS.start("filter")
+_SIGHT = TRACKER_PARAMS.start("sight")
+_CLIP = TRACKER_PARAMS.start("clip")
+_END = TRACKER_PARAMS.size
 
 
 @dataclass(frozen=True)
@@ -133,210 +155,6 @@ class Track(NamedTuple):
     """Filter standard deviation of each position component [m]."""
     velocity_std: float
     """Filter standard deviation of each velocity component [m/s]."""
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _cell_hash(key):  # noqa: D103
-    return (key * 0x9E3779B1) ^ (key >> 16)
-
-
-@numba.njit(cache=True, nogil=True)
-def _uf_find(parent, i):  # noqa: D103
-    while parent[i] != i:
-        parent[i] = parent[parent[i]]
-        i = parent[i]
-    return i
-
-
-@numba.njit(cache=True, nogil=True)
-def _detect_kernel(pts, ranges, ox, oy, heading, gp, dp, out, iw, fw, hk, hv):  # noqa: D103
-    # Clusters (8-connectivity) of the cells holding this scan's returns within range;
-    # out[k] = (cx, cy, radius, truncated, variance) of each kept cluster; returns their
-    # number. gp = (x_min, y_min, cell); dp = (max_range, max_size, min_points,
-    # occlusion margin, first beam angle, beam increment, wrap, measurement variance
-    # near the scanner): beam b points at heading + dp[4] + b·dp[5]. iw (6, n) int64,
-    # fw (8, n) float64 and the hash table hk, hv (H,) int64 (H a power of two > 2n)
-    # are scratch space, n >= len(pts).
-    x_min = gp[0]
-    y_min = gp[1]
-    inv = 1.0 / gp[2]
-    r2 = dp[0] * dp[0]
-    n = pts.shape[0]
-    sel = iw[0]
-    keys = iw[1]
-    m = 0
-    for k in range(n):
-        dx = pts[k, 0] - ox
-        dy = pts[k, 1] - oy
-        if dx * dx + dy * dy <= r2:
-            sel[m] = k
-            ix = int(math.floor((pts[k, 0] - x_min) * inv)) + _CELL_OFFSET
-            iy = int(math.floor((pts[k, 1] - y_min) * inv)) + _CELL_OFFSET
-            keys[m] = iy * _CELL_STRIDE + ix
-            m += 1
-    if m == 0:
-        return 0
-    # Distinct cells by open addressing (hk: keys, -1 free; hv: cell number), then a
-    # union-find over them: each cell joins its 8-neighbours further on in (row,
-    # column) order, i.e. the right one and the three above.
-    ukeys = iw[2]
-    cell_of = iw[3]
-    parent = iw[4]
-    mask = hk.shape[0] - 1
-    hk[:] = -1
-    nu = 0
-    for j in range(m):
-        key = keys[j]
-        h = _cell_hash(key) & mask
-        while hk[h] != -1 and hk[h] != key:
-            h = (h + 1) & mask
-        if hk[h] == -1:
-            hk[h] = key
-            hv[h] = nu
-            ukeys[nu] = key
-            parent[nu] = nu
-            nu += 1
-        cell_of[j] = hv[h]
-    for u in range(nu):
-        base = ukeys[u]
-        for nbr in range(4):
-            want = base + 1 if nbr == 0 else base + _CELL_STRIDE + nbr - 2
-            h = _cell_hash(want) & mask
-            while hk[h] != -1 and hk[h] != want:
-                h = (h + 1) & mask
-            if hk[h] == want:
-                a = _uf_find(parent, u)
-                b = _uf_find(parent, hv[h])
-                if a != b:
-                    parent[b] = a
-    # Cluster label of every distinct cell (reusing ukeys, no longer needed).
-    label = ukeys
-    nc = 0
-    for u in range(nu):
-        root = _uf_find(parent, u)
-        if root == u:
-            label[u] = nc
-            nc += 1
-    for u in range(nu):
-        root = _uf_find(parent, u)
-        if root != u:
-            label[u] = label[root]
-    sx = fw[0, :nc]
-    sy = fw[1, :nc]
-    lo_l = fw[2, :nc]
-    hi_l = fw[3, :nc]
-    lo_d = fw[4, :nc]
-    hi_d = fw[5, :nc]
-    lo_t = fw[6, :nc]
-    hi_t = fw[7, :nc]
-    # Sums per cluster; the point indices move from sel to keys (free since the sort)
-    # so that sel can hold the counts.
-    for j in range(m):
-        keys[j] = sel[j]
-    cnt = iw[0, :nc]
-    for c in range(nc):
-        sx[c] = 0.0
-        sy[c] = 0.0
-        cnt[c] = 0
-    for j in range(m):
-        c = label[cell_of[j]]
-        sx[c] += pts[keys[j], 0]
-        sy[c] += pts[keys[j], 1]
-        cnt[c] += 1
-    # Line-of-sight frame of each cluster: u from the scanner to its mean return (ux, uy
-    # stored over sx, sy), w = u turned left; l across, d along, t = l/d orders bearings.
-    for c in range(nc):
-        mx = sx[c] / cnt[c] - ox
-        my = sy[c] / cnt[c] - oy
-        d = math.sqrt(mx * mx + my * my)
-        if d > 0.0:
-            sx[c] = mx / d
-            sy[c] = my / d
-        else:
-            sx[c] = 1.0
-            sy[c] = 0.0
-        lo_l[c] = np.inf
-        hi_l[c] = -np.inf
-        lo_d[c] = np.inf
-        hi_d[c] = -np.inf
-        lo_t[c] = np.inf
-        hi_t[c] = -np.inf
-    lo_k = iw[5, :nc]
-    hi_k = parent  # no longer needed
-    for j in range(m):
-        c = label[cell_of[j]]
-        k = keys[j]
-        px = pts[k, 0] - ox
-        py = pts[k, 1] - oy
-        dd = px * sx[c] + py * sy[c]
-        ll = -px * sy[c] + py * sx[c]
-        if ll < lo_l[c]:
-            lo_l[c] = ll
-        if ll > hi_l[c]:
-            hi_l[c] = ll
-        if dd < lo_d[c]:
-            lo_d[c] = dd
-        if dd > hi_d[c]:
-            hi_d[c] = dd
-        if dd > 0.0:
-            tt = ll / dd
-            if tt < lo_t[c]:
-                lo_t[c] = tt
-                lo_k[c] = k
-            if tt > hi_t[c]:
-                hi_t[c] = tt
-                hi_k[c] = k
-    a0 = dp[4]
-    inc = dp[5]
-    wrap = dp[6] > 0.0
-    nb = ranges.shape[0]
-    margin = dp[3]
-    nd = 0
-    for c in range(nc):
-        if cnt[c] < dp[2] or lo_t[c] == np.inf:
-            continue
-        mean_d = 0.5 * (lo_d[c] + hi_d[c])
-        width = hi_l[c] - lo_l[c] + mean_d * inc  # half a beam gap beyond each edge
-        depth = hi_d[c] - lo_d[c]
-        if width > dp[1] or depth > dp[1]:
-            continue
-        # Cut by the field of view, or a neighbouring beam hits something in front.
-        truncated = False
-        for side in range(2):
-            k = lo_k[c] if side == 0 else hi_k[c]
-            px = pts[k, 0] - ox
-            py = pts[k, 1] - oy
-            bearing = math.atan2(py, px) - heading - a0
-            bearing -= 2.0 * math.pi * math.floor(bearing / (2.0 * math.pi) + 1e-9)
-            b = int(math.floor(bearing / inc + 0.5))
-            if b >= nb:
-                b = 0 if wrap else nb - 1
-            # lo_t is the rightmost point (clockwise), i.e. the lower beam index.
-            b = b - 1 if side == 0 else b + 1
-            if wrap:
-                b %= nb
-            if b < 0 or b >= nb:
-                truncated = True
-            elif ranges[b] < math.sqrt(px * px + py * py) - margin:
-                truncated = True
-        # Disc model: the outline subtends 2δ (half a beam beyond each extreme return)
-        # and its nearest return lies d_lo away, so sin δ = R/(d_lo + R).
-        t_lo = math.atan(lo_t[c])
-        t_hi = math.atan(hi_t[c])
-        sin_half = min(math.sin(0.5 * (t_hi - t_lo + inc)), 0.9)
-        radius = max(lo_d[c] * sin_half / (1.0 - sin_half), 0.5 * depth, 0.5 * gp[2])
-        along = lo_d[c] + radius
-        mid = 0.5 * (t_lo + t_hi)
-        cm = math.cos(mid)
-        sm = math.sin(mid)
-        out[nd, 0] = ox + along * (cm * sx[c] - sm * sy[c])
-        out[nd, 1] = oy + along * (cm * sy[c] + sm * sx[c])
-        out[nd, 2] = radius
-        out[nd, 3] = 1.0 if truncated else 0.0
-        spacing = mean_d * inc
-        out[nd, 4] = dp[7] + spacing * spacing / 12.0
-        nd += 1
-    return nd
 
 
 @numba.njit(cache=True, nogil=True)
@@ -513,17 +331,73 @@ def _report_kernel(tr, confirm, px, py, c, s, bounds, out):  # noqa: D103
         out[o + 5] = 1.0
 
 
+class TrackerState(NamedTuple):
+    """Everything the compiled tracker code reads and writes (arrays shared with the tracker).
+
+    Hot callers pass ``tuple(state)`` (:attr:`ObstacleTracker.kernel_args`: numba
+    dispatches a plain tuple about 1 µs faster); :func:`track_scan` takes either.
+    """
+
+    tracks: NDArray[np.float64]
+    """``(max_tracks, 15)`` one row per track slot (position, velocity, covariance,
+    radius, counters, id, age)."""
+    detections: NDArray[np.float64]
+    """``(n, 6)`` the last scan's detections (:class:`DetectionScratch`)."""
+    int_work: NDArray[np.int64]
+    """``(6, n)`` detection scratch."""
+    float_work: NDArray[np.float64]
+    """``(8, n)`` detection scratch."""
+    hash_keys: NDArray[np.int64]
+    """Detection hash table keys."""
+    hash_values: NDArray[np.int64]
+    """Detection hash table values."""
+    next_id: NDArray[np.int64]
+    """``(1,)`` the id the next track gets."""
+    params: NDArray[np.float64]
+    """Packed constants, blocks :data:`TRACKER_PARAMS`."""
+
+
 @numba.njit(cache=True, nogil=True)
-def _tracker_kernel(pts, ranges, sc, gp, dp, kp, clip, det, iw, fw, hk, hv, tr, out, next_id):  # noqa: D103,E501
-    # One pipeline step of the tracker in one call: detect (if sc[8] > 0, a usable scan),
-    # associate and filter, report. sc = (ox, oy, heading, dt, px, py, cos θ, sin θ, usable).
+def track_scan(state, pts, ranges, ox, oy, heading, dt, usable, px, py, c, s, out):
+    """One scan through the tracker in one call: detect, associate and filter, report.
+
+    Args:
+        state: A :class:`TrackerState` (or the same arrays as a plain tuple).
+        pts: ``(K, 2)`` world points of the scan's valid returns [m].
+        ranges: ``(n_beams,)`` the scan's ranges [m].
+        ox: Scanner x [m].
+        oy: Scanner y [m].
+        heading: Heading of the scanner's body frame [rad].
+        dt: Time since the previous scan [s].
+        usable: Whether the scan has a valid pose; if not, every track is only
+            predicted (and counts a miss).
+        px: Car-centre x of the reporting pose [m].
+        py: Car-centre y [m].
+        c: cos θ of the reporting pose.
+        s: sin θ.
+        out: ``(OBSTACLE_SLOTS · 6,)`` float32 ``obstacles`` rows (body frame of the pose).
+    """
+    tr, det, iw, fw, hk, hv, next_id, params = state
     nd = -1
-    if sc[8] > 0.0:
-        nd = _detect_kernel(pts, ranges, sc[0], sc[1], sc[2], gp, dp, det, iw, fw, hk, hv)
-    view = np.array([sc[0], sc[1], sc[2], dp[4], dp[5], dp[0], dp[3], sc[8]])
-    next_id = _track_kernel(tr, det, nd, sc[3], kp, next_id, view, ranges)
-    _report_kernel(tr, kp[4], sc[4], sc[5], sc[6], sc[7], clip, out)
-    return next_id
+    if usable:
+        gp = params[_LATTICE:_DETECT]
+        dp = params[_DETECT:_FILTER]
+        nd = detect_clusters(pts, ranges, ox, oy, heading, gp, dp, det, iw, fw, hk, hv)
+    view = np.array(
+        [
+            ox,
+            oy,
+            heading,
+            params[_SIGHT],
+            params[_SIGHT + 1],
+            params[_SIGHT + 2],
+            params[_SIGHT + 3],
+            1.0 if usable else 0.0,
+        ]
+    )
+    kp = params[_FILTER:_SIGHT]
+    next_id[0] = _track_kernel(tr, det, nd, dt, kp, next_id[0], view, ranges)
+    _report_kernel(tr, kp[4], px, py, c, s, params[_CLIP:_END], out)
 
 
 class ObstacleTracker:
@@ -578,49 +452,60 @@ class ObstacleTracker:
             raise ValueError(f"lidar must be a LidarConfig, got {lidar!r}")
         self.config = config
         self.lidar = lidar
-        self._gp = np.array([spec.x_min, spec.y_min, spec.cell])
         wrap = lidar.fov >= 2.0 * math.pi - 1e-9
-        self._dp = np.array(
-            [
-                config.max_range,
-                config.max_size,
-                config.min_points,
-                config.occlusion_margin,
-                -0.5 * lidar.fov,
-                lidar.angle_increment,
-                1.0 if wrap else 0.0,
-                config.measurement_std**2,
-            ]
+        detection = DETECTION_PARAMS.pack(
+            max_range=config.max_range,
+            max_size=config.max_size,
+            min_points=config.min_points,
+            occlusion_margin=config.occlusion_margin,
+            first_angle=-0.5 * lidar.fov,
+            increment=lidar.angle_increment,
+            wrap=1.0 if wrap else 0.0,
+            measurement_var=config.measurement_std**2,
         )
-        self._kp = np.array(
-            [
-                config.gate,
-                config.measurement_std**2,
-                config.accel_std**2,
-                config.initial_speed_std**2,
-                config.confirm_hits,
-                config.max_misses,
-                config.radius_gain,
-                config.max_coast_time,
-            ]
+        kalman = [
+            config.gate,
+            config.measurement_std**2,
+            config.accel_std**2,
+            config.initial_speed_std**2,
+            config.confirm_hits,
+            config.max_misses,
+            config.radius_gain,
+            config.max_coast_time,
+        ]
+        sight = [-0.5 * lidar.fov, lidar.angle_increment, config.max_range, config.occlusion_margin]
+        self._params = TRACKER_PARAMS.pack(
+            lattice=(spec.x_min, spec.y_min, spec.cell),
+            detection=detection,
+            filter=kalman,
+            sight=sight,
+            clip=OBSTACLE_CLIP,
         )
         self._tracks = np.zeros((config.max_tracks, _T_FIELDS))
-        self._scratch(lidar.n_beams)
-        self._next_id = 0
+        self._next_id = np.zeros(1, dtype=np.int64)
+        self._set_scratch(detection_scratch(lidar.n_beams))
 
-    def _scratch(self, n: int) -> None:
-        self._det = np.zeros((n, 6))
-        self._iw = np.zeros((6, n), dtype=np.int64)
-        self._fw = np.zeros((8, n))
-        size = 1 << max(4, (4 * n - 1).bit_length())
-        self._hash = (np.zeros(size, dtype=np.int64), np.zeros(size, dtype=np.int64))
+    def _set_scratch(self, scratch: DetectionScratch) -> None:
+        self._scratch = scratch
+        self._state = TrackerState(self._tracks, *scratch, self._next_id, self._params)
+        self._args = tuple(self._state)
+
+    @property
+    def state(self) -> TrackerState:
+        """The arrays :func:`track_scan` takes."""
+        return self._state
+
+    @property
+    def kernel_args(self) -> tuple:
+        """:attr:`state` as a plain tuple (numba dispatches it about 1 µs faster)."""
+        return self._args
 
     def reset(self, spec: GridSpec | None = None) -> None:
         """Drop every track (a new episode), optionally taking the cells of a new grid."""
         self._tracks[:] = 0.0
-        self._next_id = 0
+        self._next_id[0] = 0
         if spec is not None:
-            self._gp[:] = (spec.x_min, spec.y_min, spec.cell)
+            self._params[_LATTICE:_DETECT] = (spec.x_min, spec.y_min, spec.cell)
 
     def detect(
         self, points: ArrayLike, origin: ArrayLike, heading: float, ranges: ArrayLike
@@ -653,12 +538,13 @@ class ObstacleTracker:
         return pts, r, ox, oy, th
 
     def _detect(self, pts: NDArray, r: NDArray, ox: float, oy: float, th: float) -> NDArray:
-        if self._det.shape[0] < pts.shape[0]:
-            self._scratch(pts.shape[0])
-        nd = _detect_kernel(
-            pts, r, ox, oy, th, self._gp, self._dp, self._det, self._iw, self._fw, *self._hash
-        )
-        return self._det[:nd]
+        if self._scratch.detections.shape[0] < pts.shape[0]:
+            self._set_scratch(detection_scratch(pts.shape[0]))
+        p = self._params
+        det, iw, fw, hk, hv = self._scratch
+        gp, dp = p[_LATTICE:_DETECT], p[_DETECT:_FILTER]
+        nd = detect_clusters(pts, r, ox, oy, th, gp, dp, det, iw, fw, hk, hv)
+        return det[:nd]
 
     def update(
         self,
@@ -680,11 +566,8 @@ class ObstacleTracker:
         dt = check_dt(dt)
         pts, r, ox, oy, th = self._inputs(points, origin, heading, ranges)
         det = self._detect(pts, r, ox, oy, th)
-        dp = self._dp
-        view = np.array([ox, oy, th, dp[4], dp[5], dp[0], dp[3], 1.0])
-        self._next_id = _track_kernel(
-            self._tracks, det, det.shape[0], dt, self._kp, self._next_id, view, r
-        )
+        view = np.array([ox, oy, th, *self._params[_SIGHT:_CLIP], 1.0])
+        self._run_filter(det, det.shape[0], dt, view, r)
 
     def integrate(self, detections: ArrayLike, dt: float) -> None:
         """Steps 2–3 for given detections: predict by ``dt``, associate, filter.
@@ -705,13 +588,15 @@ class ObstacleTracker:
 
     def coast(self, dt: float) -> None:
         """A scan that cannot be used (no valid pose): predict by ``dt``, count a miss."""
-        self._step(self._det[:0], -1, check_dt(dt))
+        self._step(self._scratch.detections[:0], -1, check_dt(dt))
 
     def _step(self, det: NDArray, nd: int, dt: float) -> None:
         """Associate and filter without a scan: every unmatched track counts a miss."""
-        self._next_id = _track_kernel(
-            self._tracks, det, nd, dt, self._kp, self._next_id, _NO_VIEW, _NO_RANGES
-        )
+        self._run_filter(det, nd, dt, _NO_VIEW, _NO_RANGES)
+
+    def _run_filter(self, det: NDArray, nd: int, dt: float, view: NDArray, r: NDArray) -> None:
+        kp = self._params[_FILTER:_SIGHT]
+        self._next_id[0] = _track_kernel(self._tracks, det, nd, dt, kp, self._next_id[0], view, r)
 
     def tracks(self, confirmed_only: bool = False) -> list[Track]:
         """The live tracks (world frame), in slot order.
@@ -758,7 +643,8 @@ class ObstacleTracker:
 
     def _observe(self, x: float, y: float, c: float, s: float) -> NDArray[np.float32]:
         out = np.empty(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
-        _report_kernel(self._tracks, self._kp[4], x, y, c, s, OBSTACLE_CLIP, out)
+        p = self._params
+        _report_kernel(self._tracks, p[_FILTER + 4], x, y, c, s, p[_CLIP:_END], out)
         return out
 
 
@@ -776,4 +662,13 @@ def check_dt(dt: float) -> float:
     return dt
 
 
-__all__ = ["TrackerConfig", "Track", "ObstacleTracker", "OBSTACLE_CLIP", "check_dt"]
+__all__ = [
+    "TrackerConfig",
+    "Track",
+    "TRACKER_PARAMS",
+    "TrackerState",
+    "track_scan",
+    "ObstacleTracker",
+    "OBSTACLE_CLIP",
+    "check_dt",
+]

@@ -492,7 +492,7 @@ def test_seen_crop_gathers_the_cached_bytes_at_any_pose():
         )
     p = grid.probability("seen")
     expected_bytes = np.rint(255.0 * p.astype(np.float64)).astype(np.uint8)
-    assert np.array_equal(grid._p8, expected_bytes) and expected_bytes.max() == 255
+    assert np.array_equal(grid.seen_bytes, expected_bytes) and expected_bytes.max() == 255
     for _ in range(60):
         pose = np.array([rng.uniform(-40, 40), rng.uniform(-40, 40), rng.uniform(-4, 4)])
         sampled = nearest_crop(spec, expected_bytes, pose, 0)

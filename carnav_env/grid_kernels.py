@@ -1,0 +1,429 @@
+"""The occupancy grid's compiled state and entry points (ALGORITHMS §2.2–2.3).
+
+:class:`GridState` holds every array the compiled code reads and writes;
+:data:`GRID_PARAMS` names the blocks of its packed constants. The entry points
+:func:`integrate_scan`, :func:`read_crop` and :func:`sample_map` take a state and
+are what :class:`carnav_env.grid.OccupancyGrid` and the perception pipeline's
+one-call step both run, so neither needs to know how the grid stores its cells.
+
+Hot parts are numba kernels (``cache=True``, no fastmath).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from carnav_env.types import PackedLayout
+
+NORMALISATION_CODE = {"seen": 0, "scans": 1, "logodds": 2}
+"""Compiled-kernel code of each probability normalisation."""
+
+GRID_PARAMS = PackedLayout(
+    ("lattice", 3), ("window", 3), ("logodds", 3), ("counting", 2), ("mode", 1)
+)
+"""Blocks of :attr:`GridState.params`: ``lattice`` (x_min, y_min, cell) [m], ``window``
+(L_x/2, L_y/2, o_x) of the local window [m], ``logodds`` (l_occ, l_free, l_clip),
+``counting`` (min_seen, min_returns) and ``mode`` (the :data:`NORMALISATION_CODE`)."""
+
+_LAT = GRID_PARAMS.start("lattice")
+_WIN = GRID_PARAMS.start("window")
+_LOG = GRID_PARAMS.start("logodds")
+_CNT = GRID_PARAMS.start("counting")
+_MODE = GRID_PARAMS.start("mode")
+
+
+class GridState(NamedTuple):
+    """Everything the compiled grid code reads and writes (arrays shared with the grid).
+
+    numba types a plain tuple about 1 µs faster than a NamedTuple, so hot callers
+    pass ``tuple(state)`` (:attr:`carnav_env.grid.OccupancyGrid.kernel_args`); the
+    entry points take either.
+    """
+
+    counts: NDArray[np.int32]
+    """``(ny, nx, 4)`` per cell: hits (scans with a return), seen (scans that hit or
+    traversed it), returns (every return), stamp = 2·scan + hit flag."""
+    logodds: NDArray[np.float32]
+    """``(ny, nx)`` clipped log-odds."""
+    seen_bytes: NDArray[np.uint8]
+    """``(ny, nx)`` round(255·P) under ``seen`` normalisation (what the crop shows)."""
+    scans: NDArray[np.int64]
+    """``(1,)`` the number K of scans integrated."""
+    params: NDArray[np.float64]
+    """Packed constants, blocks :data:`GRID_PARAMS`."""
+
+
+# --------------------------------------------------------------------------- helpers
+@numba.njit(cache=True, nogil=True, inline="always")
+def _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, hx, hy, off):
+    # ALGORITHMS §2.2 membership of the centre of cell (ix, iy).
+    cx = x_min + (ix + 0.5) * cell - px
+    cy = y_min + (iy + 0.5) * cell - py
+    return abs(c * cx + s * cy - off) <= hx and abs(-s * cx + c * cy) <= hy
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _clip_box(a0, da, a_lo, a_hi, b0, db, b_lo, b_hi, t0, t1):
+    # Liang–Barsky: the part [t0, t1] of a0 + t·da, b0 + t·db inside the box; empty
+    # (t0 >= t1) when the box is empty or missed.
+    if a_lo >= a_hi or b_lo >= b_hi:
+        return 1.0, 0.0
+    for j in range(4):
+        if j == 0:
+            p, q = -da, a0 - a_lo
+        elif j == 1:
+            p, q = da, a_hi - a0
+        elif j == 2:
+            p, q = -db, b0 - b_lo
+        else:
+            p, q = db, b_hi - b0
+        if p == 0.0:
+            if q < 0.0:
+                return 1.0, 0.0
+        else:
+            r = q / p
+            if p < 0.0:
+                if r > t0:
+                    t0 = r
+            elif r < t1:
+                t1 = r
+    return t0, t1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dda_axis(g0, dg, i0):
+    # Amanatides–Woo along one axis, in cells: the step (±1 or 0), the parameter
+    # span of one cell and the parameter of the first boundary crossed, from start
+    # g0 (in cell i0) over the extent dg.
+    if dg > 0.0:
+        td = 1.0 / dg
+        return 1, td, (i0 + 1 - g0) * td
+    if dg < 0.0:
+        td = -1.0 / dg
+        return -1, td, (g0 - i0) * td
+    return 0, np.inf, np.inf
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _seen_byte(cf, b, min_seen, min_returns):
+    # round(255·P) of the cell whose counts start at cf[b], P = hits/seen under the
+    # ``seen`` normalisation (exactly as OccupancyGrid.probability, then as the crop).
+    n = cf[b + 1]
+    if n >= min_seen and cf[b + 2] >= min_returns:
+        return np.uint8(np.rint(255.0 * np.float64(np.float32(cf[b] / n))))
+    return np.uint8(0)
+
+
+# --------------------------------------------------------------------------- update
+@numba.njit(cache=True, nogil=True)
+def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
+    """Integrate one scan into ``state`` (§2.3 steps 2–4); K += 1.
+
+    Args:
+        state: A :class:`GridState` (or the same arrays as a plain tuple).
+        x: Car-centre x placing the local window [m].
+        y: Car-centre y [m].
+        c: cos θ of the car's heading.
+        s: sin θ.
+        ox: Scanner x, the start of every beam [m].
+        oy: Scanner y [m].
+        pts: ``(K, 2)`` world points of the returns [m].
+        free: ``(F, 2)`` world endpoints of the no-echo beams [m].
+    """
+    counts, logodds, p8, scans, params = state
+    scans[0] += 1
+    scan = scans[0]
+    # The arrays are used flat (cell j = iy·nx + ix) and scalars unpacked once:
+    # several times faster.
+    ny = counts.shape[0]
+    nx = counts.shape[1]
+    cf = counts.reshape(ny * nx * 4)
+    lf = logodds.reshape(ny * nx)
+    pf = p8.reshape(ny * nx)
+    x_min = params[_LAT]
+    y_min = params[_LAT + 1]
+    cell = params[_LAT + 2]
+    x_max = x_min + nx * cell
+    y_max = y_min + ny * cell
+    px = x
+    py = y
+    half_x = params[_WIN]
+    half_y = params[_WIN + 1]
+    off = params[_WIN + 2]
+    whx = half_x + 1e-9
+    why = half_y + 1e-9
+    l_occ = params[_LOG]
+    l_free = params[_LOG + 1]
+    l_clip = params[_LOG + 2]
+    min_seen = int(params[_CNT])
+    min_returns = int(params[_CNT + 1])
+    hit_mark = np.int32(2 * scan + 1)
+    free_mark = np.int32(2 * scan)
+    # Phase 1: the cells holding a return (hits and seen at most once per scan).
+    for k in range(pts.shape[0]):
+        ix = int(math.floor((pts[k, 0] - x_min) / cell))
+        iy = int(math.floor((pts[k, 1] - y_min) / cell))
+        if ix < 0 or ix >= nx or iy < 0 or iy >= ny:
+            continue
+        if not _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off):
+            continue
+        j = iy * nx + ix
+        b = 4 * j
+        cf[b + 2] += 1
+        if cf[b + 3] != hit_mark:
+            cf[b + 3] = hit_mark
+            cf[b] += 1
+            cf[b + 1] += 1
+            v = lf[j] + l_occ
+            lf[j] = v if v < l_clip else l_clip
+        pf[j] = _seen_byte(cf, b, min_seen, min_returns)
+    # Phase 2: free space along every beam (Amanatides–Woo), clipped (Liang–Barsky)
+    # to the window inflated by 0.75 cell and to the grid; the membership test
+    # then decides per cell.
+    qx0 = c * (ox - px) + s * (oy - py) - off
+    qy0 = -s * (ox - px) + c * (oy - py)
+    hx = half_x + 0.75 * cell
+    hy = half_y + 0.75 * cell
+    shx = half_x - 0.7072 * cell
+    shy = half_y - 0.7072 * cell
+    # The fast path's margins (m): far above rounding, far below a cell.
+    fx = shx - 1e-6
+    fy = shy - 1e-6
+    g_lo_x = x_min + 1e-6
+    g_hi_x = x_max - 1e-6
+    g_lo_y = y_min + 1e-6
+    g_hi_y = y_max - 1e-6
+    inner_start = abs(qx0) < fx and abs(qy0) < fy and g_lo_x < ox < g_hi_x and g_lo_y < oy < g_hi_y
+    n_pts = pts.shape[0]
+    for k in range(n_pts + free.shape[0]):
+        is_hit = k < n_pts
+        if is_hit:
+            ex = pts[k, 0]
+            ey = pts[k, 1]
+        else:
+            ex = free[k - n_pts, 0]
+            ey = free[k - n_pts, 1]
+        dx = ex - ox
+        dy = ey - oy
+        dqx = c * dx + s * dy
+        dqy = -s * dx + c * dy
+        if (
+            inner_start
+            and abs(qx0 + dqx) < fx
+            and abs(qy0 + dqy) < fy
+            and (g_lo_x < ex < g_hi_x and g_lo_y < ey < g_hi_y)
+        ):
+            # Both ends well inside the shrunk window and the grid: the clips below
+            # would return exactly (0, 1) for all three boxes.
+            t0 = 0.0
+            t1 = 1.0
+            ua = 0.0
+            ub = 1.0
+        else:
+            t0, t1 = _clip_box(qx0, dqx, -hx, hx, qy0, dqy, -hy, hy, 0.0, 1.0)
+            t0, t1 = _clip_box(ox, dx, x_min, x_max, oy, dy, y_min, y_max, t0, t1)
+            if t0 >= t1:
+                continue
+            # Where the beam runs inside the window shrunk by a cell half-diagonal, every
+            # cell it crosses has its centre inside the window: no membership test there.
+            ua, ub = _clip_box(qx0, dqx, -shx, shx, qy0, dqy, -shy, shy, 0.0, 1.0)
+            ua = (ua - t0) / (t1 - t0)
+            ub = (ub - t0) / (t1 - t0)
+        whole = t1 >= 1.0
+        if t0 <= 0.0:
+            gx0 = (ox - x_min) / cell
+            gy0 = (oy - y_min) / cell
+        else:
+            gx0 = (ox + t0 * dx - x_min) / cell
+            gy0 = (oy + t0 * dy - y_min) / cell
+        if whole:
+            gx1 = (ex - x_min) / cell
+            gy1 = (ey - y_min) / cell
+        else:
+            gx1 = (ox + t1 * dx - x_min) / cell
+            gy1 = (oy + t1 * dy - y_min) / cell
+        ix = int(math.floor(gx0))
+        iy = int(math.floor(gy0))
+        ixe = int(math.floor(gx1))
+        iye = int(math.floor(gy1))
+        sx, tdx, tmx = _dda_axis(gx0, gx1 - gx0, ix)
+        sy, tdy, tmy = _dda_axis(gy0, gy1 - gy0, iy)
+        nsteps = abs(ixe - ix) + abs(iye - iy)
+        if is_hit and whole:
+            nsteps -= 1  # the end cell is the hit cell, already counted
+        u_in = 0.0
+        j = iy * nx + ix
+        row = sy * nx
+        for _ in range(nsteps + 1):
+            u_out = tmx if tmx < tmy else tmy
+            if (
+                0 <= ix < nx
+                and 0 <= iy < ny
+                and (
+                    (u_in >= ua and u_out <= ub)
+                    or _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off)
+                )
+            ):
+                b = 4 * j
+                if cf[b + 3] < free_mark:  # not yet hit or traversed in this scan
+                    cf[b + 3] = free_mark
+                    cf[b + 1] += 1
+                    v = lf[j] + l_free
+                    lf[j] = v if v > -l_clip else -l_clip
+                    if cf[b] > 0:
+                        pf[j] = _seen_byte(cf, b, min_seen, min_returns)
+            u_in = u_out
+            if tmx < tmy:
+                ix += sx
+                j += sx
+                tmx += tdx
+            else:
+                iy += sy
+                j += row
+                tmy += tdy
+
+
+# --------------------------------------------------------------------------- reads
+@numba.njit(cache=True, nogil=True)
+def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
+    """Sample P on an egocentric lattice (nearest cell), as :meth:`OccupancyGrid.probability`.
+
+    Sample ``(r, q)`` sits at body ``(x0 + (q + 0.5)·cell, y0 + (r + 0.5)·cell)`` of
+    the pose (x, y, θ) with ``c = cos θ``, ``s = sin θ``. Writes uint8 round(255·P)
+    into ``out_u8`` ``(1, R, C)`` when it has rows, else float32 P into ``out_f``
+    ``(R, C)``; P per cell in float64 maths, then float32; outside the grid P is that
+    of an unknown cell (0, or 0.5 under ``logodds``).
+
+    Args:
+        state: A :class:`GridState` (or the same arrays as a plain tuple).
+        x: Pose x [m].
+        y: Pose y [m].
+        c: cos θ.
+        s: sin θ.
+        x0: Body x of the lattice's first sample edge [m].
+        y0: Body y of the lattice's first sample edge [m].
+        mode: Normalisation code (:data:`NORMALISATION_CODE`).
+        out_u8: ``(1, R, C)`` uint8 output, or ``(1, 0, 0)`` for float output.
+        out_f: ``(R, C)`` float32 output (used when ``out_u8`` has no rows).
+    """
+    counts, logodds, _, scans_arr, params = state
+    ny = counts.shape[0]
+    nx = counts.shape[1]
+    x_min = params[_LAT]
+    y_min = params[_LAT + 1]
+    cell = params[_LAT + 2]
+    min_seen = int(params[_CNT])
+    min_returns = int(params[_CNT + 1])
+    scans = scans_arr[0]
+    inv = 1.0 / cell
+    to_u8 = out_u8.shape[1] > 0
+    rows = out_u8.shape[1] if to_u8 else out_f.shape[0]
+    cols = out_u8.shape[2] if to_u8 else out_f.shape[1]
+    xb0 = x0 + 0.5 * cell
+    for r in range(rows):
+        yb = y0 + (r + 0.5) * cell
+        bx = x + c * xb0 - s * yb - x_min
+        by = y + s * xb0 + c * yb - y_min
+        for q in range(cols):
+            ix = int(math.floor((bx + c * cell * q) * inv))
+            iy = int(math.floor((by + s * cell * q) * inv))
+            p = np.float32(0.0)
+            if 0 <= ix < nx and 0 <= iy < ny:
+                if mode == 0:
+                    n = counts[iy, ix, 1]
+                    if n >= min_seen and counts[iy, ix, 2] >= min_returns:
+                        p = np.float32(counts[iy, ix, 0] / n)
+                elif mode == 1:
+                    if scans > 0 and counts[iy, ix, 2] >= min_returns:
+                        p = np.float32(min(counts[iy, ix, 0] / scans, 1.0))
+                else:
+                    p = np.float32(1.0 - 1.0 / (1.0 + math.exp(np.float64(logodds[iy, ix]))))
+            elif mode == 2:
+                p = np.float32(0.5)
+            if to_u8:
+                out_u8[0, r, q] = np.uint8(np.rint(255.0 * np.float64(p)))
+            else:
+                out_f[r, q] = p
+
+
+@numba.njit(cache=True, nogil=True)
+def _gather_seen(p8, x_min, y_min, cell, x, y, c, s, x0, y0, out):
+    # The crop of sample_map under ``seen``, read from the cached bytes p8: same
+    # sample positions, same arithmetic. A row whose two ends lie inside the grid
+    # (with a margin far above rounding) has every sample inside: no bounds tests.
+    ny = p8.shape[0]
+    nx = p8.shape[1]
+    pf = p8.reshape(ny * nx)
+    inv = 1.0 / cell
+    rows = out.shape[1]
+    cols = out.shape[2]
+    of = out.reshape(rows * cols)
+    xb0 = x0 + 0.5 * cell
+    last = cols - 1
+    for r in range(rows):
+        yb = y0 + (r + 0.5) * cell
+        bx = x + c * xb0 - s * yb - x_min
+        by = y + s * xb0 + c * yb - y_min
+        gx0 = bx * inv
+        gy0 = by * inv
+        gx1 = (bx + c * cell * last) * inv
+        gy1 = (by + s * cell * last) * inv
+        o = r * cols
+        if (
+            min(gx0, gx1) > 1e-6
+            and max(gx0, gx1) < nx - 1e-6
+            and min(gy0, gy1) > 1e-6
+            and max(gy0, gy1) < ny - 1e-6
+        ):
+            for q in range(cols):
+                ix = int((bx + c * cell * q) * inv)
+                iy = int((by + s * cell * q) * inv)
+                of[o + q] = pf[iy * nx + ix]
+        else:
+            for q in range(cols):
+                ix = int(math.floor((bx + c * cell * q) * inv))
+                iy = int(math.floor((by + s * cell * q) * inv))
+                v = np.uint8(0)
+                if 0 <= ix < nx and 0 <= iy < ny:
+                    v = pf[iy * nx + ix]
+                of[o + q] = v
+
+
+@numba.njit(cache=True, nogil=True)
+def read_crop(state, x, y, c, s, out):
+    """The egocentric ``(1, S, S)`` uint8 crop at pose (x, y, θ), nearest cell.
+
+    In the grid's own normalisation, as :meth:`carnav_env.grid.OccupancyGrid.crop`.
+
+    Args:
+        state: A :class:`GridState` (or the same arrays as a plain tuple).
+        x: Pose x [m].
+        y: Pose y [m].
+        c: cos θ.
+        s: sin θ.
+        out: ``(1, S, S)`` uint8 output.
+    """
+    _, _, seen_bytes, _, params = state
+    cell = params[_LAT + 2]
+    h = -0.5 * out.shape[1] * cell
+    mode = int(params[_MODE])
+    if mode == 0:
+        _gather_seen(seen_bytes, params[_LAT], params[_LAT + 1], cell, x, y, c, s, h, h, out)
+    else:
+        no_f32 = np.empty((0, 0), dtype=np.float32)
+        sample_map(state, x, y, c, s, h, h, mode, out, no_f32)
+
+
+__all__ = [
+    "NORMALISATION_CODE",
+    "GRID_PARAMS",
+    "GridState",
+    "integrate_scan",
+    "sample_map",
+    "read_crop",
+]
