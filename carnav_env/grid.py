@@ -11,6 +11,12 @@ beam, Amanatides–Woo) and clipped log-odds, each at most once per cell per sca
 ``1 − 1/(1 + e^ℓ)`` (``logodds``); thresholding labels obstacle cells and
 :meth:`OccupancyGrid.clusters` groups them (8-connectivity, §2.4 option B).
 
+Storage is tiled: the extent is cut into 32 × 32-cell tiles that get memory when a
+scan first writes one of their cells, so a kilometre-scale extent costs what the
+laser has reached (about 21 kB per tile), not its bounding box; values never depend
+on the extent beyond where beams are clipped at its edges. :meth:`OccupancyGrid.window`
+reads a world-aligned window of the ``seen`` byte map, for planners.
+
 The compiled update and reads live in :mod:`carnav_env.grid_kernels`; they work on
 the grid's public kernel state (:attr:`OccupancyGrid.state`), which is also what the
 perception pipeline (:mod:`carnav_env.perception`) hands them from its own compiled step.
@@ -30,16 +36,29 @@ from carnav_env.config import GridConfig
 from carnav_env.grid_kernels import (
     GRID_PARAMS,
     NORMALISATION_CODE,
+    TILE,
+    TILE_CELLS,
     GridState,
+    dense_field,
     integrate_scan,
     read_crop,
+    read_window,
     sample_map,
+    tiles_for,
+    window_origin,
 )
 from carnav_env.types import ScanPoints
 from carnav_env.validate import check, finite, positive
 
-MAX_GRID_CELLS = 16_000_000
-"""Largest global grid accepted (about 320 MB of per-cell state) [cells]."""
+MAX_GRID_CELLS = 1 << 32
+"""Largest logical extent accepted [cells] (its tile index then takes 16 MB; storage
+grows with the tiles the laser reaches, about 21 kB per 32 × 32-cell tile)."""
+
+BYTES_PER_TILE = TILE_CELLS * (4 * 4 + 4 + 1)
+"""Storage of one tile: four int32 counts, a float32 log-odds and a byte per cell."""
+
+DENSE_TILES = 256
+"""Extents of at most this many tiles (about 5.4 MB) get storage for every tile at once."""
 
 
 # --------------------------------------------------------------------------- grid geometry
@@ -153,18 +172,44 @@ class Cluster(NamedTuple):
         return self.centres[i].copy(), float(d[i])
 
 
+class MapWindow(NamedTuple):
+    """A world-aligned window of the ``seen`` byte map (:meth:`OccupancyGrid.window`)."""
+
+    data: NDArray[np.uint8]
+    """``(M, M)`` round(255·P) under ``seen`` (the crop's values); row = +y (north),
+    column = +x (east); 0 where never seen or outside the grid's extent."""
+    x0: float
+    """World x of the window's lower-left corner (a cell edge of the grid) [m]."""
+    y0: float
+    """World y of the window's lower-left corner [m]."""
+    cell: float
+    """Cell size c [m]: ``data[r, q]`` covers ``[x0 + q·c, x0 + (q+1)·c) × [y0 + r·c, …)``."""
+    ix0: int
+    """Grid column of ``data[:, 0]`` (may lie outside the extent)."""
+    iy0: int
+    """Grid row of ``data[0, :]``."""
+
+
 class OccupancyGrid:
     """The global occupancy grid with its per-cell counts (ALGORITHMS §2.1–2.4).
 
-    Attributes (views, do not write), all ``(ny, nx)``: ``hits`` (int32, scans with a
-    return in the cell, §2.3 H_k), ``seen`` (int32, scans that hit or traversed it,
-    V_k ∪ H_k), ``returns`` (int32, every return: the paper's occurrence count),
-    ``logodds`` (float32, one update per cell per scan: ``l_occ`` if hit, else
-    ``l_free`` if traversed, clipped); ``scans`` is the number K of scans
-    integrated. Every statistic is kept, so every normalisation is available.
+    Per-cell statistics, each returned as a fresh ``(ny, nx)`` array over the whole
+    extent: ``hits`` (int32, scans with a return in the cell, §2.3 H_k), ``seen``
+    (int32, scans that hit or traversed it, V_k ∪ H_k), ``returns`` (int32, every
+    return: the paper's occurrence count), ``logodds`` (float32, one update per cell
+    per scan: ``l_occ`` if hit, else ``l_free`` if traversed, clipped); ``scans`` is
+    the number K of scans integrated. Every statistic is kept, so every normalisation
+    is available.
+
+    Storage is tiled (:mod:`carnav_env.grid_kernels`): a 32 × 32-cell tile gets memory
+    when a scan first writes one of its cells, so a kilometre-scale extent costs what
+    the laser has reached, not its bounding box. Small extents (≤ :data:`DENSE_TILES`
+    tiles) get every tile at once. For a large extent read a :meth:`window`, not the
+    full-extent arrays.
 
     Args:
-        spec: Grid geometry.
+        spec: Grid geometry: the logical extent (cells outside it are never written
+            and read as unknown).
         cfg: Window, counting, normalisation and threshold settings.
     """
 
@@ -176,8 +221,9 @@ class OccupancyGrid:
         self.spec = spec
         self.cfg = cfg
         forward = cfg.placement == "forward"
-        params = GRID_PARAMS.pack(
+        self._params = GRID_PARAMS.pack(
             lattice=(spec.x_min, spec.y_min, spec.cell),
+            extent=(spec.nx, spec.ny),
             window=(
                 0.5 * cfg.local_length,
                 0.5 * cfg.local_width,
@@ -186,19 +232,49 @@ class OccupancyGrid:
             logodds=(cfg.logodds_occ, cfg.logodds_free, cfg.logodds_clip),
             counting=(cfg.min_seen, cfg.min_returns),
             mode=NORMALISATION_CODE[cfg.normalisation],
+            reserve=self._reserve(spec, cfg),
         )
-        self._state = GridState(
-            counts=np.zeros((spec.ny, spec.nx, 4), dtype=np.int32),
-            logodds=np.zeros(spec.shape, dtype=np.float32),
-            seen_bytes=np.zeros(spec.shape, dtype=np.uint8),
+        self._tiles_shape = (tiles_for(spec.ny), tiles_for(spec.nx))
+        total = self._tiles_shape[0] * self._tiles_shape[1]
+        reserve = int(self._params[GRID_PARAMS.start("reserve")])
+        self._initial = total if total <= DENSE_TILES else min(total, max(4 * reserve, 64))
+        self._allocate(self._initial)
+
+    @staticmethod
+    def _reserve(spec: GridSpec, cfg: GridConfig) -> int:
+        # Tiles one scan can touch: those meeting the bounding box of the local window
+        # (whatever its heading), one cell of margin each side.
+        half = math.hypot(0.5 * cfg.local_length, 0.5 * cfg.local_width) / spec.cell + 1.0
+        per_axis = math.ceil(2.0 * half / TILE) + 1
+        return per_axis * per_axis
+
+    def _allocate(self, capacity: int, old: GridState | None = None) -> None:
+        state = GridState(
+            tile_index=np.full(self._tiles_shape, -1, dtype=np.int32),
+            counts=np.zeros(capacity * TILE_CELLS * 4, dtype=np.int32),
+            logodds=np.zeros(capacity * TILE_CELLS, dtype=np.float32),
+            seen_bytes=np.zeros(capacity * TILE_CELLS, dtype=np.uint8),
             scans=np.zeros(1, dtype=np.int64),
-            params=params,
+            tiles=np.zeros(2, dtype=np.int64),
+            params=self._params,
         )
-        self._args = tuple(self._state)
+        if old is not None:  # keep every tile, in place: the same slots
+            used = int(old.tiles[0]) * TILE_CELLS
+            state.tile_index[:] = old.tile_index
+            state.counts[: 4 * used] = old.counts[: 4 * used]
+            state.logodds[:used] = old.logodds[:used]
+            state.seen_bytes[:used] = old.seen_bytes[:used]
+            state.scans[:] = old.scans
+            state.tiles[:] = old.tiles
+        self._state = state
+        self._args = tuple(state)
 
     @property
     def state(self) -> GridState:
-        """The arrays the compiled entry points of :mod:`carnav_env.grid_kernels` take."""
+        """The arrays the compiled entry points of :mod:`carnav_env.grid_kernels` take.
+
+        A new object after :meth:`ensure_capacity` grows the pool: read it per use.
+        """
         return self._state
 
     @property
@@ -212,37 +288,78 @@ class OccupancyGrid:
         return int(self._state.scans[0])
 
     @property
+    def tiles_in_use(self) -> int:
+        """Tiles that have storage (a scan wrote one of their cells)."""
+        return int(self._state.tiles[0])
+
+    @property
+    def capacity(self) -> int:
+        """Tiles the pool holds now (it grows by doubling as the laser reaches new tiles)."""
+        return self._state.logodds.shape[0] // TILE_CELLS
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of per-cell storage and tile index held now."""
+        st = self._state
+        return st.counts.nbytes + st.logodds.nbytes + st.seen_bytes.nbytes + st.tile_index.nbytes
+
+    def ensure_capacity(self) -> None:
+        """Grow the tile pool (doubling) so that the next scan finds its ``reserve`` free.
+
+        :meth:`update` and the perception pipeline call this when
+        :func:`~carnav_env.grid_kernels.integrate_scan` asks; it keeps every value.
+        """
+        st = self._state
+        total = st.tile_index.size
+        reserve = int(self._params[GRID_PARAMS.start("reserve")])
+        need = int(st.tiles[0]) + reserve
+        if self.capacity >= min(need, total):
+            return
+        self._allocate(min(total, max(2 * self.capacity, need)), st)
+
+    def _dense(self, field: int, dtype: type) -> NDArray:
+        out = np.empty(self.spec.shape, dtype=dtype)
+        dense_field(self._args, field, out)
+        return out
+
+    @property
     def hits(self) -> NDArray[np.int32]:
         """Occurrence counts ``(ny, nx)``: scans with at least one return in the cell."""
-        return self._state.counts[:, :, 0]
+        return self._dense(0, np.int32)
 
     @property
     def seen(self) -> NDArray[np.int32]:
         """Observation counts ``(ny, nx)`` (scans that hit or traversed the cell)."""
-        return self._state.counts[:, :, 1]
+        return self._dense(1, np.int32)
 
     @property
     def returns(self) -> NDArray[np.int32]:
         """Laser returns per cell ``(ny, nx)`` (the paper's occurrence value, Fig. 6)."""
-        return self._state.counts[:, :, 2]
+        return self._dense(2, np.int32)
 
     @property
     def logodds(self) -> NDArray[np.float32]:
         """Clipped log-odds per cell ``(ny, nx)``."""
-        return self._state.logodds
+        return self._dense(3, np.float32)
 
     @property
     def seen_bytes(self) -> NDArray[np.uint8]:
         """round(255·P) under ``seen`` per cell ``(ny, nx)``, kept by the update for the crop."""
-        return self._state.seen_bytes
+        return self._dense(4, np.uint8)
 
     def reset(self) -> None:
-        """Zero every count (K = 0)."""
+        """Zero every count (K = 0) and release the tiles (back to the first pool size)."""
         st = self._state
-        st.counts[:] = 0
-        st.logodds[:] = 0.0
-        st.seen_bytes[:] = 0
-        st.scans[0] = 0
+        if self.capacity == self._initial:
+            used = int(st.tiles[0]) * TILE_CELLS
+            st.tile_index[:] = -1
+            st.counts[: 4 * used] = 0
+            st.logodds[:used] = 0.0
+            st.seen_bytes[:used] = 0
+            st.scans[0] = 0
+            st.tiles[:] = 0
+        else:
+            self._allocate(self._initial)
 
     def update(self, scan: ScanPoints, pose: ArrayLike) -> None:
         """Integrate one scan (§2.3): hits, free-space traversal, log-odds; K += 1.
@@ -259,7 +376,8 @@ class OccupancyGrid:
         if not (np.isfinite(pts).all() and np.isfinite(free).all() and np.isfinite(origin).all()):
             raise ValueError("OccupancyGrid.update: scan contains non-finite coordinates")
         x, y, c, s = _pose_trig(pose)
-        integrate_scan(self._args, x, y, c, s, float(origin[0]), float(origin[1]), pts, free)
+        if integrate_scan(self._args, x, y, c, s, float(origin[0]), float(origin[1]), pts, free):
+            self.ensure_capacity()
 
     def _mode(self, normalisation: str | None) -> int:
         norm = self.cfg.normalisation if normalisation is None else normalisation
@@ -387,6 +505,36 @@ class OccupancyGrid:
             sample_map(self._args, x, y, c, s, h, h, mode, out, _NO_FLOAT)
         return out
 
+    def window(
+        self, centre: ArrayLike, size: int = 128, out: NDArray[np.uint8] | None = None
+    ) -> MapWindow:
+        """The world-aligned ``(size, size)`` window of the ``seen`` byte map around a point.
+
+        Row = +y (north), column = +x (east); the lower-left corner lies on the grid's
+        cell lattice, and the cell holding ``centre`` is ``data[size // 2, size // 2]``.
+        Values are round(255·P) under ``seen`` normalisation, the crop's; cells never
+        seen and cells outside the grid's extent read 0. Compiled planners call
+        :func:`~carnav_env.grid_kernels.window_origin` and
+        :func:`~carnav_env.grid_kernels.read_window` on :attr:`kernel_args` directly.
+
+        Args:
+            centre: World point (x, y) [m] (further entries, e.g. a heading, are ignored).
+            size: Side M [cells], >= 1.
+            out: Optional ``(size, size)`` uint8 buffer to fill (else a fresh array).
+        """
+        x, y = (float(v) for v in np.asarray(centre, dtype=np.float64)[:2])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"centre={centre!r} must be finite")
+        if not (isinstance(size, (int, np.integer)) and size >= 1):
+            raise ValueError(f"size={size!r} must be an integer >= 1")
+        if out is None:
+            out = np.empty((size, size), dtype=np.uint8)
+        elif out.shape != (size, size) or out.dtype != np.uint8 or not out.flags.c_contiguous:
+            raise ValueError(f"out must be a C-contiguous ({size}, {size}) uint8 array")
+        ix0, iy0, x0, y0 = window_origin(self._args, x, y, int(size))
+        read_window(self._args, ix0, iy0, out)
+        return MapWindow(out, x0, y0, self.spec.cell, ix0, iy0)
+
     def local_view(self, pose: ArrayLike, normalisation: str | None = None) -> NDArray[np.float32]:
         """The local grid (§2.2) as P ``(rows, cols)``: rows to the left, columns forward.
 
@@ -404,4 +552,13 @@ class OccupancyGrid:
         return out
 
 
-__all__ = ["MAX_GRID_CELLS", "NORMALISATION_CODE", "GridSpec", "Cluster", "OccupancyGrid"]
+__all__ = [
+    "MAX_GRID_CELLS",
+    "BYTES_PER_TILE",
+    "DENSE_TILES",
+    "NORMALISATION_CODE",
+    "GridSpec",
+    "Cluster",
+    "MapWindow",
+    "OccupancyGrid",
+]

@@ -23,39 +23,74 @@ from carnav_env.types import PackedLayout
 NORMALISATION_CODE = {"seen": 0, "scans": 1, "logodds": 2}
 """Compiled-kernel code of each probability normalisation."""
 
+TILE_SHIFT = 5
+"""Tiles are 2**TILE_SHIFT cells square."""
+TILE = 1 << TILE_SHIFT
+"""Side of a tile [cells] (32: 16 m at 0.5 m cells)."""
+TILE_CELLS = TILE * TILE
+"""Cells per tile."""
+_MASK = TILE - 1
+
 GRID_PARAMS = PackedLayout(
-    ("lattice", 3), ("window", 3), ("logodds", 3), ("counting", 2), ("mode", 1)
+    ("lattice", 3),
+    ("extent", 2),
+    ("window", 3),
+    ("logodds", 3),
+    ("counting", 2),
+    ("mode", 1),
+    ("reserve", 1),
 )
-"""Blocks of :attr:`GridState.params`: ``lattice`` (x_min, y_min, cell) [m], ``window``
-(L_x/2, L_y/2, o_x) of the local window [m], ``logodds`` (l_occ, l_free, l_clip),
-``counting`` (min_seen, min_returns) and ``mode`` (the :data:`NORMALISATION_CODE`)."""
+"""Blocks of :attr:`GridState.params`: ``lattice`` (x_min, y_min, cell) [m], the
+logical ``extent`` (nx, ny) [cells], ``window`` (L_x/2, L_y/2, o_x) of the local window
+[m], ``logodds`` (l_occ, l_free, l_clip), ``counting`` (min_seen, min_returns),
+``mode`` (the :data:`NORMALISATION_CODE`) and ``reserve``: the most tiles one scan can
+touch (the window's bounding box), which the pool must have free before a scan."""
 
 _LAT = GRID_PARAMS.start("lattice")
+_EXT = GRID_PARAMS.start("extent")
 _WIN = GRID_PARAMS.start("window")
 _LOG = GRID_PARAMS.start("logodds")
 _CNT = GRID_PARAMS.start("counting")
 _MODE = GRID_PARAMS.start("mode")
+_RES = GRID_PARAMS.start("reserve")
 
 
 class GridState(NamedTuple):
     """Everything the compiled grid code reads and writes (arrays shared with the grid).
+
+    The grid is tiled: the logical extent (nx × ny cells) is cut into tiles of
+    :data:`TILE` × :data:`TILE` cells, and a tile gets storage from the pool the first
+    time a scan writes one of its cells; a cell of a tile without storage reads as
+    never seen (all counts 0). Cell ``(ix, iy)`` of tile ``t`` lives at slot
+    ``t·TILE_CELLS + (iy mod TILE)·TILE + (ix mod TILE)`` of the pool arrays.
 
     numba types a plain tuple about 1 µs faster than a NamedTuple, so hot callers
     pass ``tuple(state)`` (:attr:`carnav_env.grid.OccupancyGrid.kernel_args`); the
     entry points take either.
     """
 
+    tile_index: NDArray[np.int32]
+    """``(nty, ntx)`` pool tile of each tile of the extent, −1 before its first write."""
     counts: NDArray[np.int32]
-    """``(ny, nx, 4)`` per cell: hits (scans with a return), seen (scans that hit or
-    traversed it), returns (every return), stamp = 2·scan + hit flag."""
+    """``(capacity·TILE_CELLS·4,)`` per cell slot: hits (scans with a return), seen
+    (scans that hit or traversed it), returns (every return), stamp = 2·scan + hit flag."""
     logodds: NDArray[np.float32]
-    """``(ny, nx)`` clipped log-odds."""
+    """``(capacity·TILE_CELLS,)`` clipped log-odds per cell slot."""
     seen_bytes: NDArray[np.uint8]
-    """``(ny, nx)`` round(255·P) under ``seen`` normalisation (what the crop shows)."""
+    """``(capacity·TILE_CELLS,)`` round(255·P) under ``seen`` per cell slot (what the
+    crop shows)."""
     scans: NDArray[np.int64]
     """``(1,)`` the number K of scans integrated."""
+    tiles: NDArray[np.int64]
+    """``(2,)`` tiles in use, and cell writes dropped for want of a free tile (0 when the
+    caller keeps :data:`GRID_PARAMS` ``reserve`` tiles free, as the grid does)."""
     params: NDArray[np.float64]
     """Packed constants, blocks :data:`GRID_PARAMS`."""
+
+
+def tiles_for(n: int) -> int:
+    """Tiles covering ``n`` cells along one axis."""
+    return (n + TILE - 1) >> TILE_SHIFT
 
 
 # --------------------------------------------------------------------------- helpers
@@ -119,10 +154,40 @@ def _seen_byte(cf, b, min_seen, min_returns):
     return np.uint8(0)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tile_base(tile_index, tiles, capacity, ix, iy):
+    # First slot of the tile holding cell (ix, iy) (inside the extent), giving the
+    # tile storage from the pool on its first write; −1 when the pool is full.
+    tx = ix >> TILE_SHIFT
+    ty = iy >> TILE_SHIFT
+    t = tile_index[ty, tx]
+    if t < 0:
+        if tiles[0] >= capacity:
+            tiles[1] += 1
+            return -1
+        t = tiles[0]
+        tiles[0] = t + 1
+        tile_index[ty, tx] = t
+    return t * TILE_CELLS
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _slot(tile_index, ix, iy):
+    # Pool slot of cell (ix, iy) (inside the extent), −1 if its tile has no storage.
+    t = tile_index[iy >> TILE_SHIFT, ix >> TILE_SHIFT]
+    if t < 0:
+        return -1
+    return t * TILE_CELLS + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK)
+
+
 # --------------------------------------------------------------------------- update
 @numba.njit(cache=True, nogil=True)
 def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
     """Integrate one scan into ``state`` (§2.3 steps 2–4); K += 1.
+
+    Only cells whose centre lies in the local window at (x, y, θ) change; their tiles
+    get storage on the first write. The pool must have the ``reserve`` of
+    :data:`GRID_PARAMS` free (see the return value).
 
     Args:
         state: A :class:`GridState` (or the same arrays as a plain tuple).
@@ -134,20 +199,21 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         oy: Scanner y [m].
         pts: ``(K, 2)`` world points of the returns [m].
         free: ``(F, 2)`` world endpoints of the no-echo beams [m].
+
+    Returns:
+        True when fewer than ``reserve`` tiles are left free: the caller must grow the
+        pool (:meth:`carnav_env.grid.OccupancyGrid.ensure_capacity`) before the next scan.
     """
-    counts, logodds, p8, scans, params = state
+    tile_index, cf, lf, pf, scans, tiles, params = state
     scans[0] += 1
     scan = scans[0]
-    # The arrays are used flat (cell j = iy·nx + ix) and scalars unpacked once:
-    # several times faster.
-    ny = counts.shape[0]
-    nx = counts.shape[1]
-    cf = counts.reshape(ny * nx * 4)
-    lf = logodds.reshape(ny * nx)
-    pf = p8.reshape(ny * nx)
+    capacity = lf.shape[0] // TILE_CELLS
+    # Scalars unpacked once and the arrays used flat: several times faster.
     x_min = params[_LAT]
     y_min = params[_LAT + 1]
     cell = params[_LAT + 2]
+    nx = int(params[_EXT])
+    ny = int(params[_EXT + 1])
     x_max = x_min + nx * cell
     y_max = y_min + ny * cell
     px = x
@@ -172,7 +238,10 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
             continue
         if not _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off):
             continue
-        j = iy * nx + ix
+        base = _tile_base(tile_index, tiles, capacity, ix, iy)
+        if base < 0:
+            continue
+        j = base + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK)
         b = 4 * j
         cf[b + 2] += 1
         if cf[b + 3] != hit_mark:
@@ -257,8 +326,13 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         if is_hit and whole:
             nsteps -= 1  # the end cell is the hit cell, already counted
         u_in = 0.0
-        j = iy * nx + ix
-        row = sy * nx
+        # The cell's place in its tile (lx, ly; slot offset lo) follows the steps; the
+        # tile's first slot (base) is looked up at the first write after entering it.
+        lx = ix & _MASK
+        ly = iy & _MASK
+        lo = (ly << TILE_SHIFT) + lx
+        row = sy * TILE
+        base = -1
         for _ in range(nsteps + 1):
             u_out = tmx if tmx < tmy else tmy
             if (
@@ -269,26 +343,69 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                     or _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off)
                 )
             ):
-                b = 4 * j
-                if cf[b + 3] < free_mark:  # not yet hit or traversed in this scan
-                    cf[b + 3] = free_mark
-                    cf[b + 1] += 1
-                    v = lf[j] + l_free
-                    lf[j] = v if v > -l_clip else -l_clip
-                    if cf[b] > 0:
-                        pf[j] = _seen_byte(cf, b, min_seen, min_returns)
+                if base < 0:
+                    base = _tile_base(tile_index, tiles, capacity, ix, iy)
+                if base >= 0:
+                    j = base + lo
+                    b = 4 * j
+                    if cf[b + 3] < free_mark:  # not yet hit or traversed in this scan
+                        cf[b + 3] = free_mark
+                        cf[b + 1] += 1
+                        v = lf[j] + l_free
+                        lf[j] = v if v > -l_clip else -l_clip
+                        if cf[b] > 0:
+                            pf[j] = _seen_byte(cf, b, min_seen, min_returns)
             u_in = u_out
             if tmx < tmy:
                 ix += sx
-                j += sx
+                lx += sx
                 tmx += tdx
+                if lx & ~_MASK:  # into the next tile along x
+                    lx &= _MASK
+                    lo = (ly << TILE_SHIFT) + lx
+                    base = -1
+                else:
+                    lo += sx
             else:
                 iy += sy
-                j += row
+                ly += sy
                 tmy += tdy
+                if ly & ~_MASK:  # into the next tile along y
+                    ly &= _MASK
+                    lo = (ly << TILE_SHIFT) + lx
+                    base = -1
+                else:
+                    lo += row
+    total = tile_index.shape[0] * tile_index.shape[1]
+    return capacity < total and capacity - tiles[0] < int(params[_RES])
 
 
 # --------------------------------------------------------------------------- reads
+@numba.njit(cache=True, nogil=True, inline="always")
+def _probability(cf, lf, j, mode, min_seen, min_returns, scans):
+    # P of the cell at slot j (j < 0: a tile without storage, all counts 0) exactly as
+    # OccupancyGrid.probability: float64 maths, then float32.
+    hits = 0
+    seen = 0
+    rets = 0
+    lo = np.float32(0.0)
+    if j >= 0:
+        hits = cf[4 * j]
+        seen = cf[4 * j + 1]
+        rets = cf[4 * j + 2]
+        lo = lf[j]
+    p = np.float32(0.0)
+    if mode == 0:
+        if seen >= min_seen and rets >= min_returns:
+            p = np.float32(hits / seen)
+    elif mode == 1:
+        if scans > 0 and rets >= min_returns:
+            p = np.float32(min(hits / scans, 1.0))
+    else:
+        p = np.float32(1.0 - 1.0 / (1.0 + math.exp(np.float64(lo))))
+    return p
+
+
 @numba.njit(cache=True, nogil=True)
 def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
     """Sample P on an egocentric lattice (nearest cell), as :meth:`OccupancyGrid.probability`.
@@ -311,12 +428,12 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
         out_u8: ``(1, R, C)`` uint8 output, or ``(1, 0, 0)`` for float output.
         out_f: ``(R, C)`` float32 output (used when ``out_u8`` has no rows).
     """
-    counts, logodds, _, scans_arr, params = state
-    ny = counts.shape[0]
-    nx = counts.shape[1]
+    tile_index, cf, lf, _, scans_arr, _, params = state
     x_min = params[_LAT]
     y_min = params[_LAT + 1]
     cell = params[_LAT + 2]
+    nx = int(params[_EXT])
+    ny = int(params[_EXT + 1])
     min_seen = int(params[_CNT])
     min_returns = int(params[_CNT + 1])
     scans = scans_arr[0]
@@ -334,15 +451,8 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
             iy = int(math.floor((by + s * cell * q) * inv))
             p = np.float32(0.0)
             if 0 <= ix < nx and 0 <= iy < ny:
-                if mode == 0:
-                    n = counts[iy, ix, 1]
-                    if n >= min_seen and counts[iy, ix, 2] >= min_returns:
-                        p = np.float32(counts[iy, ix, 0] / n)
-                elif mode == 1:
-                    if scans > 0 and counts[iy, ix, 2] >= min_returns:
-                        p = np.float32(min(counts[iy, ix, 0] / scans, 1.0))
-                else:
-                    p = np.float32(1.0 - 1.0 / (1.0 + math.exp(np.float64(logodds[iy, ix]))))
+                j = _slot(tile_index, ix, iy)
+                p = _probability(cf, lf, j, mode, min_seen, min_returns, scans)
             elif mode == 2:
                 p = np.float32(0.5)
             if to_u8:
@@ -352,13 +462,10 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gather_seen(p8, x_min, y_min, cell, x, y, c, s, x0, y0, out):
+def _gather_seen(tile_index, p8, x_min, y_min, cell, nx, ny, x, y, c, s, x0, y0, out):
     # The crop of sample_map under ``seen``, read from the cached bytes p8: same
     # sample positions, same arithmetic. A row whose two ends lie inside the grid
     # (with a margin far above rounding) has every sample inside: no bounds tests.
-    ny = p8.shape[0]
-    nx = p8.shape[1]
-    pf = p8.reshape(ny * nx)
     inv = 1.0 / cell
     rows = out.shape[1]
     cols = out.shape[2]
@@ -383,14 +490,20 @@ def _gather_seen(p8, x_min, y_min, cell, x, y, c, s, x0, y0, out):
             for q in range(cols):
                 ix = int((bx + c * cell * q) * inv)
                 iy = int((by + s * cell * q) * inv)
-                of[o + q] = pf[iy * nx + ix]
+                t = tile_index[iy >> TILE_SHIFT, ix >> TILE_SHIFT]
+                v = np.uint8(0)
+                if t >= 0:
+                    v = p8[t * TILE_CELLS + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK)]
+                of[o + q] = v
         else:
             for q in range(cols):
                 ix = int(math.floor((bx + c * cell * q) * inv))
                 iy = int(math.floor((by + s * cell * q) * inv))
                 v = np.uint8(0)
                 if 0 <= ix < nx and 0 <= iy < ny:
-                    v = pf[iy * nx + ix]
+                    j = _slot(tile_index, ix, iy)
+                    if j >= 0:
+                        v = p8[j]
                 of[o + q] = v
 
 
@@ -408,22 +521,129 @@ def read_crop(state, x, y, c, s, out):
         s: sin θ.
         out: ``(1, S, S)`` uint8 output.
     """
-    _, _, seen_bytes, _, params = state
+    tile_index, _, _, seen_bytes, _, _, params = state
     cell = params[_LAT + 2]
     h = -0.5 * out.shape[1] * cell
     mode = int(params[_MODE])
     if mode == 0:
-        _gather_seen(seen_bytes, params[_LAT], params[_LAT + 1], cell, x, y, c, s, h, h, out)
+        nx = int(params[_EXT])
+        ny = int(params[_EXT + 1])
+        x_min = params[_LAT]
+        y_min = params[_LAT + 1]
+        _gather_seen(tile_index, seen_bytes, x_min, y_min, cell, nx, ny, x, y, c, s, h, h, out)
     else:
         no_f32 = np.empty((0, 0), dtype=np.float32)
         sample_map(state, x, y, c, s, h, h, mode, out, no_f32)
 
 
+@numba.njit(cache=True, nogil=True)
+def window_origin(state, x, y, size):
+    """The window of ``size`` × ``size`` cells around the cell holding world point (x, y).
+
+    Returns:
+        ``(ix0, iy0, x0, y0)``: the grid cell of the window's lower-left cell (may lie
+        outside the extent) and the world position of its lower-left corner [m]; the
+        cell holding (x, y) is window cell ``(size // 2, size // 2)``.
+    """
+    params = state[6]
+    x_min = params[_LAT]
+    y_min = params[_LAT + 1]
+    cell = params[_LAT + 2]
+    half = size // 2
+    ix0 = int(math.floor((x - x_min) / cell)) - half
+    iy0 = int(math.floor((y - y_min) / cell)) - half
+    return ix0, iy0, x_min + ix0 * cell, y_min + iy0 * cell
+
+
+@numba.njit(cache=True, nogil=True)
+def read_window(state, ix0, iy0, out):
+    """A world-aligned window of the ``seen`` byte map: ``out[r, q]`` = cell ``(ix0 + q, iy0 + r)``.
+
+    Values are round(255·P) under ``seen`` normalisation (those of the crop); row r
+    runs north (+y), column q east (+x). Cells never seen, and cells outside the
+    grid's extent, read 0. Copies tile by tile: O(size²), a few µs for 128 × 128.
+
+    Args:
+        state: A :class:`GridState` (or the same arrays as a plain tuple).
+        ix0: Grid column of ``out[:, 0]`` (any integer).
+        iy0: Grid row of ``out[0, :]`` (any integer).
+        out: ``(H, W)`` C-contiguous uint8 output.
+    """
+    tile_index, _, _, p8, _, _, params = state
+    nx = int(params[_EXT])
+    ny = int(params[_EXT + 1])
+    rows = out.shape[0]
+    cols = out.shape[1]
+    of = out.reshape(rows * cols)
+    of[:] = 0
+    # The window's rows and columns inside the extent: [r_lo, r_hi) × [q_lo, q_hi).
+    q_lo = min(max(-ix0, 0), cols)
+    q_hi = max(min(nx - ix0, cols), q_lo)
+    r_lo = min(max(-iy0, 0), rows)
+    r_hi = max(min(ny - iy0, rows), r_lo)
+    if q_lo >= q_hi:
+        return
+    for r in range(r_lo, r_hi):
+        iy = iy0 + r
+        o = r * cols
+        ty = iy >> TILE_SHIFT
+        row_off = (iy & _MASK) << TILE_SHIFT
+        for tx in range((ix0 + q_lo) >> TILE_SHIFT, ((ix0 + q_hi - 1) >> TILE_SHIFT) + 1):
+            t = tile_index[ty, tx]
+            if t >= 0:  # copy this tile's part of the row
+                qa = max(q_lo, (tx << TILE_SHIFT) - ix0)
+                qb = min(q_hi, ((tx + 1) << TILE_SHIFT) - ix0)
+                src = t * TILE_CELLS + row_off + ix0 - (tx << TILE_SHIFT)
+                for q in range(qa, qb):
+                    # Unsigned indices: no negative-index wrap test, so the copy vectorises.
+                    of[np.uint64(o + q)] = p8[np.uint64(src + q)]
+
+
+@numba.njit(cache=True, nogil=True)
+def dense_field(state, field, out):
+    """One per-cell field over the whole extent into ``out`` ``(ny, nx)`` (C-contiguous).
+
+    ``field``: 0 hits, 1 seen, 2 returns (``out`` int32), 3 log-odds (float32), 4 the
+    ``seen`` bytes (uint8); cells of tiles without storage read 0. Copies tile by tile.
+    """
+    tile_index, cf, lf, p8, _, _, params = state
+    nx = int(params[_EXT])
+    ny = int(params[_EXT + 1])
+    of = out.reshape(nx * ny)
+    of[:] = 0
+    for ty in range(tile_index.shape[0]):
+        h = min(TILE, ny - (ty << TILE_SHIFT))
+        for tx in range(tile_index.shape[1]):
+            t = tile_index[ty, tx]
+            if t < 0:
+                continue
+            w = min(TILE, nx - (tx << TILE_SHIFT))
+            for ly in range(h):
+                o = ((ty << TILE_SHIFT) + ly) * nx + (tx << TILE_SHIFT)
+                j = t * TILE_CELLS + (ly << TILE_SHIFT)
+                for lx in range(w):
+                    # Unsigned indices: no negative-index wrap test (see read_window).
+                    d = np.uint64(o + lx)
+                    if field < 3:
+                        of[d] = cf[np.uint64(4 * (j + lx) + field)]
+                    elif field == 3:
+                        of[d] = lf[np.uint64(j + lx)]
+                    else:
+                        of[d] = p8[np.uint64(j + lx)]
+
+
 __all__ = [
     "NORMALISATION_CODE",
+    "TILE_SHIFT",
+    "TILE",
+    "TILE_CELLS",
     "GRID_PARAMS",
     "GridState",
+    "tiles_for",
     "integrate_scan",
     "sample_map",
     "read_crop",
+    "window_origin",
+    "read_window",
+    "dense_field",
 ]

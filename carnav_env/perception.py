@@ -332,13 +332,14 @@ def _pipeline_kernel(  # noqa: D103
     # to world (Eqns 3–4), grid update (if valid), tracker, crop. k = the packed
     # constants (PIPELINE_CONSTANTS), scratch = (3n,) float64 (heights, then no-echo
     # endpoints); grid and tracker are the kernel states of the grid and the tracker.
-    # Returns (status, npts, x, y, θ): status −1 is success, −2 a fix beyond the
-    # tangent plane's max_distance, b >= 0 an invalid range in beam b.
+    # Returns (status, npts, x, y, θ, grow): status −1 is success, −2 a fix beyond the
+    # tangent plane's max_distance, b >= 0 an invalid range in beam b; grow asks for a
+    # bigger tile pool before the next scan (OccupancyGrid.ensure_capacity).
     n = ranges.shape[0]
     rot = _rotation_tuple(roll, pitch, yaw)
     e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_PLANE:_ANTENNA])
     if not near:
-        return -2, 0, e, nn, 0.0
+        return -2, 0, e, nn, 0.0, False
     dx = k[_ANTENNA]
     dy = k[_ANTENNA + 1]
     dz = k[_ANTENNA + 2]
@@ -356,15 +357,16 @@ def _pipeline_kernel(  # noqa: D103
         ranges, cos_a, sin_a, x, y, rot_a, k[_LEVER:_LIMITS], k[_LIMITS:_BEAMS], pts, hts, free
     )
     if bad >= 0:
-        return bad, 0, x, y, th
+        return bad, 0, x, y, th, False
     c = math.cos(th)
     s = math.sin(th)
     points = pts[:npts]
+    grow = False
     if valid:
-        integrate_scan(grid, x, y, c, s, ox, oy, points, free[:nfree])
+        grow = integrate_scan(grid, x, y, c, s, ox, oy, points, free[:nfree])
     track_scan(tracker, points, ranges, ox, oy, th, dt, valid, x, y, c, s, obstacles)
     read_crop(grid, x, y, c, s, crop)
-    return -1, npts, x, y, th
+    return -1, npts, x, y, th, grow
 
 
 class PerceptionResult(NamedTuple):
@@ -395,9 +397,11 @@ class PerceptionPipeline:
     The global map: ``pipeline.grid.probability()`` returns the ``(ny, nx)``
     float32 map (row = iy, y up) in O(nx·ny), about 20–60 µs for 160 × 160
     cells, so call it when needed (e.g. for a plot or a planner every N steps),
-    not every step; ``pipeline.grid.hits`` / ``.seen`` / ``.returns`` / ``.logodds`` are the raw
-    arrays (views, no copy; do not write). ``grid.obstacle_mask()`` and
-    ``grid.clusters()`` give labelled cells and obstacles (§2.3–2.4).
+    not every step; ``pipeline.grid.hits`` / ``.seen`` / ``.returns`` / ``.logodds`` are
+    the raw counts (fresh arrays over the extent). ``grid.obstacle_mask()`` and
+    ``grid.clusters()`` give labelled cells and obstacles (§2.3–2.4). On a large
+    (mission) extent, read ``pipeline.grid.window(centre, size)`` instead: a
+    world-aligned byte map of a few µs.
 
     Moving obstacles: ``pipeline.tracker`` (:class:`ObstacleTracker`) tracks the
     clusters of every scan with a valid fix and gives their velocities; the result's
@@ -405,7 +409,9 @@ class PerceptionPipeline:
 
     Args:
         config: The full config (lidar, vehicle footprint, GNSS, grid).
-        spec: Global grid geometry, e.g. ``GridSpec.covering(layout.bounds, config.grid)``.
+        spec: Global grid geometry, e.g. ``GridSpec.covering(layout.bounds, config.grid)``;
+            a kilometre mission's bounding box is fine (tiled storage, see
+            :class:`~carnav_env.grid.OccupancyGrid`).
         tracker: Obstacle-tracker settings (default :class:`TrackerConfig`).
     """
 
@@ -478,10 +484,12 @@ class PerceptionPipeline:
         size = self.config.grid.crop_size
         crop = np.empty((1, size, size), dtype=np.uint8)
         obstacles = np.empty(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
-        status, npts, x, y, th = _pipeline_kernel(
+        status, npts, x, y, th, grow = _pipeline_kernel(
             r, lat, lon, h, valid, roll, pitch, yaw, step_dt, self._consts, self._scratch,
             self.grid.kernel_args, self.tracker.kernel_args, pts, crop, obstacles,
         )  # fmt: skip
+        if grow:
+            self.grid.ensure_capacity()
         if status != -1:
             if status == -2:
                 self.plane.to_enu(lat, lon, h)  # raises, naming the distance

@@ -10,7 +10,13 @@ import pytest
 from carnav_env.config import CarNavConfig, GridConfig, LidarConfig, VehicleParams
 from carnav_env.detection import DETECTION_PARAMS
 from carnav_env.grid import GridSpec, OccupancyGrid
-from carnav_env.grid_kernels import GRID_PARAMS, GridState, integrate_scan, read_crop
+from carnav_env.grid_kernels import (
+    GRID_PARAMS,
+    TILE_CELLS,
+    GridState,
+    integrate_scan,
+    read_crop,
+)
 from carnav_env.perception import PIPELINE_CONSTANTS, PerceptionPipeline, scan_to_world
 from carnav_env.raycast import WorldGeometry
 from carnav_env.sensors import lidar_scan
@@ -52,7 +58,8 @@ def test_grid_state_params_hold_the_config_in_the_named_blocks():
     assert block("window") == [15.0, 15.0, 15.0]  # forward: the window starts at the car
     assert block("logodds") == [cfg.logodds_occ, cfg.logodds_free, cfg.logodds_clip]
     assert block("counting") == [2, 3] and block("mode") == [1]
-    assert st.counts.shape == (20, 30, 4) and st.seen_bytes.shape == (20, 30)
+    assert block("extent") == [30, 20] and st.tile_index.shape == (1, 1)
+    assert st.counts.shape == (TILE_CELLS * 4,) and st.seen_bytes.shape == (TILE_CELLS,)
 
 
 def _scans(cfg: CarNavConfig, n: int):

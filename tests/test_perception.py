@@ -270,7 +270,7 @@ def test_gridspec_covering_and_indices():
         (dict(x_min=0.0, y_min=0.0, cell=0.0, nx=10, ny=10), "cell"),
         (dict(x_min=np.nan, y_min=0.0, cell=1.0, nx=10, ny=10), "x_min"),
         (dict(x_min=0.0, y_min=0.0, cell=1.0, nx=0, ny=10), "nx"),
-        (dict(x_min=0.0, y_min=0.0, cell=1.0, nx=5000, ny=5000), "nx"),
+        (dict(x_min=0.0, y_min=0.0, cell=1.0, nx=100_000, ny=100_000), "nx"),
     ],
 )
 def test_gridspec_rejects_bad_values(kwargs, field):
