@@ -1,4 +1,5 @@
-"""Tests of carnav_env.viz: recordings are read back with rerun's own RrdReader."""
+"""Tests of carnav_env.viz.recorder (with the scene and the step columns it logs): the
+recordings are read back with rerun's own RrdReader."""
 
 from __future__ import annotations
 
@@ -8,117 +9,16 @@ import signal
 import subprocess
 import sys
 import textwrap
-import warnings
-from collections import defaultdict
-from pathlib import Path
-from types import SimpleNamespace
 
-import gymnasium as gym
 import numpy as np
-import pyarrow as pa
 import pytest
 import rerun as rr
-from rerun.chunk import RrdReader
+from viz_fixtures import CFG, LAYOUT, REPO, SPEC, Recording, angle_of, diag, synthetic_poses, wrap
 
-import carnav_env  # noqa: F401  (registers the ids)
-from carnav_env.config import CarNavConfig, GridConfig
 from carnav_env.geometry import world_to_body
-from carnav_env.scenarios import Layout, box_polygon
-from carnav_env.viz import (
-    FORCE_NAMES,
-    EpisodeRecorder,
-    RecordEpisode,
-    RecorderConfig,
-    has_display,
-    make_blueprint,
-    open_recorder,
-)
-
-REPO = Path(__file__).resolve().parents[1]
-CFG = CarNavConfig()
-LAYOUT = Layout(
-    circles=np.array([[6.0, 10.0, 1.0], [20.0, 20.0, 2.0]]),
-    polygons=(box_polygon(12.0, 4.0, 3.0, 2.0, 0.3),),
-    start=(0.0, 0.0, 0.0),
-    target=(30.0, 30.0),
-    bounds=(-5.0, -5.0, 35.0, 35.0),
-    walls=True,
-)
-SPEC = SimpleNamespace(x_min=-15.0, y_min=-10.0, cell=0.5, nx=80, ny=60)
-
-
-# ----------------------------------------------------------------------------- reading back
-class Recording:
-    """Rows of an .rrd per entity, read with rerun.chunk.RrdReader."""
-
-    def __init__(self, path: Path) -> None:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # a crashed writer leaves no footer: rerun warns
-            reader = RrdReader(path)
-            self.recordings = reader.recordings()
-            self.blueprints = reader.blueprints()
-            self.static: dict[str, dict] = defaultdict(dict)
-            self.rows: dict[str, list[dict]] = defaultdict(list)
-            for ch in reader.stream().to_chunks():
-                rb = ch.to_record_batch()
-                data = {}
-                for name, col in zip(rb.schema.names, rb.columns, strict=True):
-                    if name == "sim_time":  # duration[ns] -> seconds, without precision loss
-                        data[name] = [v / 1e9 for v in col.cast(pa.int64()).to_pylist()]
-                    elif name != "rerun.controls.RowId":
-                        data[name] = col.to_pylist()
-                if ch.is_static:
-                    for key, values in data.items():
-                        self.static[ch.entity_path][key] = values[-1]
-                else:
-                    for i in range(ch.num_rows):
-                        self.rows[ch.entity_path].append({k: v[i] for k, v in data.items()})
-        for rows in self.rows.values():
-            rows.sort(key=lambda r: r["step"])
-
-    def column(self, entity: str, component: str) -> tuple[list[int], list[float], list]:
-        """Steps, sim times [s] and values of the rows that carry ``component``."""
-        rows = [r for r in self.rows[entity] if r.get(component) is not None]
-        return (
-            [r["step"] for r in rows],
-            [r["sim_time"] for r in rows],
-            [r[component] for r in rows],
-        )
-
-    def entities(self) -> set[str]:
-        return set(self.rows) | set(self.static)
-
-
-def angle_of(quaternion: list[float]) -> float:
-    x, y, z, w = quaternion
-    assert abs(x) < 1e-7 and abs(y) < 1e-7
-    return math.atan2(2 * z * w, w * w - z * z)
-
-
-def wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def diag(att=(3.0, 4.0), rep_f=(0.4, 0.0), rep_r=(0.0, 0.0), total=(3.4, 4.0), **kw):
-    d = {
-        "frame": "body",
-        "points": {"front": (0.4, 0.0), "rear": (-0.4, 0.0)},
-        "forces": {
-            "attractive": att,
-            "repulsive_front": rep_f,
-            "repulsive_rear": rep_r,
-            "total": total,
-        },
-        "emergency": True,
-        "u1": 1.25,
-        "u2": -0.5,
-    }
-    d.update(kw)
-    return d
-
-
-def synthetic_poses(n: int) -> list[tuple[float, float, float]]:
-    return [(0.3 * k, 0.1 * k * k / n, wrap(0.2 * k)) for k in range(n)]
+from carnav_env.scenarios import Layout
+from carnav_env.viz import EpisodeRecorder, RecorderConfig, has_display, open_recorder
+from carnav_env.viz import columns as viz_columns
 
 
 # ----------------------------------------------------------------------------- config
@@ -311,59 +211,6 @@ def test_hits_and_crop_in_world_and_body_frames(tmp_path):
     assert (tx + 0.5 * sx, ty + 63.5 * sy) == pytest.approx((-15.75, 15.75))
 
 
-def test_diagnostics_arrows_and_plots(tmp_path):
-    path = tmp_path / "forces.rrd"
-    cfg = RecorderConfig(force_scale=0.5, max_arrow_length=2.0)
-    with open_recorder(path, config=cfg) as rec:
-        rec.begin_episode(LAYOUT, CFG, SPEC)
-        rec.log_step(0, 0.0, (0, 0, 0), estimated_pose=(1.0, 1.0, 0.0))
-        rec.log_diagnostics(diag())
-        rec.log_step(1, 0.05, (0, 0, 0), estimated_pose=(1.0, 1.0, 0.0))
-        rec.log_diagnostics(None)  # the policy stopped reporting: arrows disappear
-        rec.log_step(2, 0.1, (0, 0, 0), estimated_pose=(1.0, 1.0, 0.0))
-        rec.log_diagnostics(diag(att=(0.0, -1.0)), step=1)  # explicit step, still buffered
-    r = Recording(path)
-    steps, _, origins = r.column("/world/estimate/forces", "Arrows2D:origins")
-    _, _, vectors = r.column("/world/estimate/forces", "Arrows2D:vectors")
-    assert steps == [0, 1, 1]
-    # FORCE_NAMES order: attractive and repulsive_front at the front point, repulsive_rear
-    # at the rear point, total at the front point
-    assert np.allclose(origins[0], [[0.4, 0], [0.4, 0], [-0.4, 0], [0.4, 0]])
-    # |(3,4)|·0.5 = 2.5 → clipped to 2.0; |(0.4,0)|·0.5 = 0.2; zero stays zero
-    assert np.allclose(vectors[0][0], [1.2, 1.6]) and np.allclose(vectors[0][1], [0.2, 0.0])
-    assert np.allclose(vectors[0][2], [0.0, 0.0])
-    assert np.allclose(np.hypot(*np.array(vectors[0][3]).T), 2.0)
-    assert sorted(len(v) for v in vectors[1:]) == [0, 4]
-    assert r.column("/local/forces", "Arrows2D:vectors")[2][0] == vectors[0]
-    steps, _, mags = r.column("/plots/forces", "Scalars:scalars")
-    assert steps == [0, 1]
-    assert np.allclose(mags[0], [5.0, 0.4, 0.0, math.hypot(3.4, 4.0)])
-    assert np.allclose(r.column("/plots/command", "Scalars:scalars")[2][0], [1.25, -0.5, 1.0])
-    names = r.static["/plots/forces"]["SeriesLines:names"]
-    assert names == [f"|{n}|" for n in FORCE_NAMES]
-
-
-@pytest.mark.parametrize(
-    ("bad", "match"),
-    [
-        ({"frame": "world"}, "frame='world'"),
-        ({"points": {"front": (0, 0)}}, "malformed"),
-        ({"forces": {"attractive": (1, 1)}}, "malformed"),
-        ({"forces": dict.fromkeys(FORCE_NAMES, (math.nan, 0.0))}, "finite"),
-        ({"forces": dict.fromkeys(FORCE_NAMES, "ab")}, "malformed|finite"),
-        ({"points": None}, "'points' and 'forces'"),
-    ],
-)
-def test_malformed_diagnostics_are_rejected(tmp_path, bad, match):
-    with open_recorder(tmp_path / "bad.rrd") as rec:
-        rec.begin_episode(LAYOUT, CFG)
-        rec.log_step(0, 0.0, (0, 0, 0))
-        with pytest.raises(ValueError, match=match):
-            rec.log_diagnostics(diag(**bad))
-        with pytest.raises(ValueError, match="must be a dict"):
-            rec.log_diagnostics([1, 2])  # type: ignore[arg-type]
-
-
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
@@ -442,59 +289,6 @@ def test_episodes_follow_each_other_in_one_recording(tmp_path):
     assert vals[5][0] == 3.0 and math.isnan(vals[5][1]) and vals[5][2] == -1.0
 
 
-def blueprint_of(path: Path) -> dict[str, dict]:
-    """Components of the default blueprint stored in an .rrd, per blueprint entity."""
-    reader = RrdReader(path)
-    (store,) = reader.blueprints()
-    out: dict[str, dict] = defaultdict(dict)
-    for ch in reader.stream(store=store).to_chunks():
-        rb = ch.to_record_batch()
-        for name in rb.schema.names:
-            if ":" in name:
-                out[ch.entity_path][name] = rb.column(name).to_pylist()[-1]
-    return out
-
-
-def test_default_blueprint_opens_map_local_grid_and_plots(tmp_path):
-    path = tmp_path / "bp.rrd"
-    with open_recorder(path) as rec:
-        rec.begin_episode(LAYOUT, CFG, SPEC)
-        rec.log_step(0, 0.0, (0.0, 0.0, 0.0))
-    bp = blueprint_of(path)
-    views = {
-        e: c["ViewBlueprint:display_name"][0]
-        for e, c in bp.items()
-        if "ViewBlueprint:display_name" in c
-    }
-    queries = {
-        views[e.rsplit("/", 1)[0]]: c["ViewContents:query"]
-        for e, c in bp.items()
-        if e.endswith("/ViewContents") and "ViewContents:query" in c
-    }
-    assert queries == {
-        "top-down map": ["/world/**"],
-        "local grid (estimated body frame)": ["/local/**"],
-        "speed [m/s] & steering [rad]": ["/plots/speed", "/plots/steer"],
-        "virtual forces": ["/plots/forces"],
-        "planner command": ["/plots/command"],
-        "reward terms": ["/plots/reward"],
-    }
-    (map_id,) = [e for e, name in views.items() if name == "top-down map"]
-    assert bp[map_id]["ViewBlueprint:space_origin"] == ["/"]
-    # the map opens on the arena (-5..35 m) padded by 5 % of its size (2 m), given in the
-    # y-flipped frame of the view origin "/"
-    assert bp[f"{map_id}/VisualBounds2D"]["VisualBounds2D:range"] == [
-        {"x_range": [-7.0, 37.0], "y_range": [-37.0, 7.0]}
-    ]
-    # the trajectory entity shows its whole history up to the time cursor
-    ranges = bp[f"{map_id}/ViewContents/overrides/world/trajectory/visualizers"]
-    assert ranges["VisibleTimeRanges:ranges"] == [
-        {"timeline": "step", "range": {"start": None, "end": 0}},
-        {"timeline": "sim_time", "range": {"start": None, "end": 0}},
-    ]
-    assert make_blueprint(None) is not None  # no bounds: the viewer fits the data
-
-
 def test_spawn_without_display_warns_and_still_saves(tmp_path, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -517,10 +311,8 @@ def test_spawn_without_display_warns_and_still_saves(tmp_path, monkeypatch):
 
 def test_buffered_steps_reach_the_file_after_flush_interval(tmp_path, monkeypatch):
     """What a hard kill can lose is bounded by batch_steps and flush_interval_s."""
-    import carnav_env.viz as viz
-
     clock = iter(range(10**6))  # a monotonic clock that advances 1 s per reading
-    monkeypatch.setattr(viz.time, "monotonic", lambda: float(next(clock)))
+    monkeypatch.setattr(viz_columns.time, "monotonic", lambda: float(next(clock)))
     slow, fast = tmp_path / "slow.rrd", tmp_path / "fast.rrd"
     recs = [
         open_recorder(slow, config=RecorderConfig(flush_interval_s=3600.0)),
@@ -587,176 +379,3 @@ def test_crashed_process_leaves_a_readable_recording(tmp_path, mode, expected):
     else:
         assert steps == list(range(expected))
         assert trans[-1][0][0] == pytest.approx(0.1 * (expected - 1), abs=1e-5)
-
-
-# ----------------------------------------------------------------------------- the real env
-def make_env(max_steps: int, **kw) -> gym.Env:
-    return gym.make("CarNav-v0", scenario="paper", max_episode_steps=max_steps, **kw)
-
-
-def drive(env: gym.Env, n: int, action=(0.6, 0.3)):
-    obs, info = env.reset(seed=0)
-    out = [(obs, None, info)]
-    for _ in range(n):
-        obs, reward, term, trunc, info = env.step(np.asarray(action, dtype=np.float32))
-        out.append((obs, reward, info))
-        if term or trunc:
-            break
-    return out
-
-
-def test_record_episode_matches_the_env(tmp_path):
-    path = tmp_path / "env.rrd"
-    env = RecordEpisode(make_env(40), path, recording_id="env-test")
-    trace = drive(env, 100)
-    base = env.unwrapped
-    last_obs, last_reward, last_info = trace[-1]
-    last_points = base.last_scan_points.copy()
-    last_prob = base.perception.grid.probability().copy()
-    spec = base.perception.grid.spec
-    env.close()
-    assert len(trace) == 41  # reset + 40 steps, truncated by the time limit
-    r = Recording(path)
-    steps, times, trans = r.column("/world/car", "Transform3D:translation")
-    assert steps == list(range(41))
-    assert times[-1] == pytest.approx(last_info["sim_time"], abs=1e-9)
-    # the car pose at the last step equals the env's
-    assert np.allclose(trans[-1][0][:2], last_info["pose"][:2], atol=1e-5)
-    q = r.column("/world/car", "Transform3D:quaternion")[2][-1][0]
-    assert abs(wrap(angle_of(q) - last_info["pose"][2])) < 1e-6
-    poses = np.array([t[2]["pose"] for t in trace])
-    assert np.allclose(np.array(trans)[:, 0, :2], poses[:, :2], atol=1e-5)
-    est = r.column("/world/estimate", "Transform3D:translation")[2][-1][0]
-    assert np.allclose(est[:2], last_info["estimated_pose"][:2], atol=1e-5)
-    # lidar hits: the perception's own world points
-    hits = r.column("/world/lidar/hits", "Points2D:positions")[2]
-    assert len(hits) == 41 and np.allclose(hits[-1], last_points, atol=1e-5)
-    # local grid = the observation crop, exactly
-    _, _, crops = r.column("/local/grid", "Image:buffer")
-    assert len(crops) == 41
-    assert np.array_equal(np.array(crops[-1][0], np.uint8).reshape(64, 64), last_obs["grid"][0])
-    # global grid: every 10th step and at the end, round(255·P) of the env's perception
-    gsteps, _, grids = r.column("/world/grid", "Image:buffer")
-    assert gsteps == [0, 10, 20, 30, 40]
-    expected = np.rint(np.clip(last_prob, 0, 1) * 255).astype(np.uint8)
-    assert np.array_equal(np.array(grids[-1][0], np.uint8).reshape(spec.ny, spec.nx), expected)
-    assert expected.max() > 0  # the obstacles ahead were seen
-    (tx, ty, _) = r.column("/world/grid", "Transform3D:translation")[2][0][0]
-    assert (tx, ty) == (spec.x_min, spec.y_min)
-    # scalars: speed, steering and the reward terms of every step
-    _, _, steer = r.column("/plots/steer", "Scalars:scalars")
-    assert np.allclose([s[0] for s in steer], [t[2]["steer"] for t in trace])
-    rsteps, _, rewards = r.column("/plots/reward", "Scalars:scalars")
-    assert rsteps == list(range(1, 41))  # the reset has no reward
-    names = r.static["/plots/reward"]["SeriesLines:names"]
-    assert names == [*sorted(last_info["reward_terms"]), "total (weighted)"]
-    assert rewards[-1][-1] == pytest.approx(last_reward)
-    assert rewards[-1][:-1] == pytest.approx(
-        [last_info["reward_terms"][k] for k in sorted(last_info["reward_terms"])]
-    )
-    walls = r.column("/world/bounds", "LineStrips2D:strips")[2][0][0]
-    assert np.allclose(np.min(walls, 0), base.layout.bounds[:2])
-
-
-def test_record_every_keeps_the_last_step(tmp_path):
-    path = tmp_path / "every.rrd"
-    env = RecordEpisode(make_env(10), path, record_every=3)
-    trace = drive(env, 100)
-    env.close()
-    steps, _, trans = Recording(path).column("/world/car", "Transform3D:translation")
-    assert steps == [0, 3, 6, 9, 10]
-    assert np.allclose(trans[-1][0][:2], trace[-1][2]["pose"][:2], atol=1e-5)
-
-
-def test_policy_diagnostics_land_on_the_step_they_describe(tmp_path):
-    """The callable is read right after predict: its forces belong to the current obs."""
-    path = tmp_path / "diag.rrd"
-    seen = []
-
-    def report():
-        k = len(seen)  # number of env.step calls so far = the step of the current obs
-        seen.append(k)
-        return diag(att=(float(k), 0.0))
-
-    env = RecordEpisode(make_env(6), path, diagnostics=report)
-    drive(env, 100)
-    env.log_diagnostics(diag())  # after the episode ended: ignored
-    env.close()
-    steps, _, mags = Recording(path).column("/plots/forces", "Scalars:scalars")
-    assert steps == [0, 1, 2, 3, 4, 5]
-    assert [m[0] for m in mags] == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
-
-
-def test_error_inside_step_flushes_before_it_propagates(tmp_path):
-    """E.g. Ctrl-C in a notebook: the recorder is never closed, the file still reads."""
-
-    class Interrupt(gym.Wrapper):
-        calls = 0
-
-        def step(self, action):
-            self.calls += 1
-            if self.calls == 12:  # 11 steps went through
-                raise KeyboardInterrupt
-            return self.env.step(action)
-
-    path = tmp_path / "interrupt.rrd"
-    env = RecordEpisode(Interrupt(make_env(100)), path)
-    with pytest.raises(KeyboardInterrupt):
-        drive(env, 100)
-    steps, _, trans = Recording(path).column("/world/car", "Transform3D:translation")
-    assert steps == list(range(12))
-    assert np.allclose(trans[-1][0][:2], env.unwrapped._pose[:2], atol=1e-5)
-    env.close()
-
-
-def test_exception_in_the_rollout_loop_leaves_a_complete_file(tmp_path):
-    path = tmp_path / "loop.rrd"
-    with pytest.raises(RuntimeError, match="policy bug"), RecordEpisode(make_env(100), path) as env:
-        env.reset(seed=0)
-        for k in range(1, 100):
-            _, _, _, _, info = env.step(np.array([0.5, 0.0], dtype=np.float32))
-            if k == 20:
-                raise RuntimeError("policy bug")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # closed properly: footer present, no warning
-        steps, _, trans = Recording(path).column("/world/car", "Transform3D:translation")
-    assert steps == list(range(21))
-    assert np.allclose(trans[-1][0][:2], info["pose"][:2], atol=1e-5)
-
-
-def test_sb3_evaluation_is_recorded_like_the_baseline(tmp_path):
-    from stable_baselines3.common.evaluation import evaluate_policy
-    from stable_baselines3.common.vec_env import DummyVecEnv
-
-    class Straight:
-        def predict(self, obs, state=None, episode_start=None, deterministic=False):
-            return np.tile([[0.5, 0.1]], (len(obs["state"]), 1)).astype(np.float32), state
-
-    path = tmp_path / "sb3.rrd"
-    venv = DummyVecEnv([lambda: RecordEpisode(make_env(15), path)])
-    rewards, lengths = evaluate_policy(
-        Straight(), venv, n_eval_episodes=2, return_episode_rewards=True, warn=False
-    )
-    venv.close()
-    assert lengths == [15, 15]
-    r = Recording(path)
-    steps, _, _ = r.column("/world/car", "Transform3D:translation")
-    # two full episodes (reset + 15 steps each) and the reset the VecEnv did afterwards
-    assert steps == list(range(33))
-    assert r.column("/episode/info", "TextDocument:text")[0] == [0, 16, 32]
-    _, _, rew = r.column("/plots/reward", "Scalars:scalars")
-    assert sum(v[-1] for v in rew[:15]) == pytest.approx(rewards[0])
-
-
-def test_wrapper_arguments_are_checked(tmp_path):
-    with pytest.raises(TypeError, match="CarNav env"):
-        RecordEpisode(gym.make("CartPole-v1"), tmp_path / "x.rrd")
-    with pytest.raises(ValueError, match="record_every=0"):
-        RecordEpisode(make_env(5), tmp_path / "x.rrd", record_every=0)
-    rec = open_recorder(tmp_path / "y.rrd")
-    with pytest.raises(ValueError, match="only when RecordEpisode opens"):
-        RecordEpisode(make_env(5), rec, grid_every=3)
-    env = RecordEpisode(make_env(5, config=CarNavConfig(grid=GridConfig(cell=1.0))), rec)
-    drive(env, 10)
-    env.close()
-    assert rec.closed  # close_recorder defaults to True
