@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -259,6 +260,21 @@ def test_lifecycle_errors(tmp_path):
         open_recorder(None)
     with pytest.raises(ValueError, match="directory"):
         open_recorder(tmp_path)
+
+
+def test_a_grid_spec_without_cells_is_rejected_before_anything_is_logged(tmp_path):
+    path = tmp_path / "spec.rrd"
+    with open_recorder(path) as rec:
+        for bad in ({"cell": 0.0}, {"nx": 0}, {"ny": -3}):
+            spec = SimpleNamespace(**{**vars(SPEC), **bad})
+            with pytest.raises(ValueError, match="grid_spec=.* needs cell > 0"):
+                rec.begin_episode(LAYOUT, CFG, spec)
+        assert rec.episode == -1  # no episode was started
+        assert rec.begin_episode(LAYOUT, CFG, SPEC) == 0
+        rec.log_step(0, 0.0, (0.0, 0.0, 0.0))
+    r = Recording(path)
+    assert r.column("/episode/info", "TextDocument:text")[0] == [0]
+    assert r.column("/world/grid", "Transform3D:scale")[2] == [[[0.5, 0.5, 1.0]]]
 
 
 def test_episodes_follow_each_other_in_one_recording(tmp_path):
