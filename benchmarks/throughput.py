@@ -204,8 +204,8 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
             0.0,
             0.0,
             cfg,
-            base._state_low,
-            base._state_high,
+            base.observer.state_low,
+            base.observer.state_high,
             (0.0, 0.0),
             result.obstacles,
         )

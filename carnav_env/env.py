@@ -2,9 +2,10 @@
 
 The env is a thin composition of pure parts: the kinematic car model
 (:mod:`carnav_env.vehicle`), the pymunk world for contacts (:mod:`carnav_env.world`),
-the simulated sensors (:mod:`carnav_env.sensors`) and the paper's perception
-(:mod:`carnav_env.perception`), which builds the occupancy grid from those sensors
-exactly as the hardware adapter does on the vehicle.
+the simulated sensors (:mod:`carnav_env.sensors`) and the observation builder
+(:mod:`carnav_env.observe`: the paper's perception and the observation dict), which
+turns those readings into the observation exactly as the hardware adapter does on
+the vehicle.
 """
 
 from __future__ import annotations
@@ -15,12 +16,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from carnav_env import perception as perception_mod
 from carnav_env import sensors
 from carnav_env.action import action_space, decode_action
 from carnav_env.config import CarNavConfig, from_dict
 from carnav_env.geometry import wrap_angle
-from carnav_env.observation import assemble_observation, observation_space, state_bounds
+from carnav_env.observation import observation_space
+from carnav_env.observe import ObservationBuilder
+from carnav_env.perception import GridSpec, PerceptionPipeline
 from carnav_env.render import render_top_down
 from carnav_env.reward import reward_terms, total_reward
 from carnav_env.scenarios import Layout, Scenario, make_scenario
@@ -29,7 +31,7 @@ from carnav_env.world import World
 
 
 class CarNavEnv(gym.Env):
-    """Navigate an Ackermann ATV (1.2 m × 0.8 m) to a target among static obstacles.
+    """Navigate an Ackermann ATV (1.2 m × 0.8 m) to a target among obstacles, fixed or moving.
 
     ## Description
     Re-enacts Boonyarak & Prempraneerach's electric ATV: a 180° laser, GNSS and
@@ -52,11 +54,21 @@ class CarNavEnv(gym.Env):
     ``ValueError``.
 
     ## Observation Space
-    ``Dict`` with ``scan`` (ranges [m]), ``grid`` (uint8 ``(1, 64, 64)`` egocentric
-    crop of the occupancy-probability map) and ``state`` (goal in the body frame,
-    speed, steering angle, yaw rate); see :mod:`carnav_env.observation`. The grid
-    and the goal coordinates use the pose *estimated* from GNSS + IMU, never the
-    ground truth.
+    ``Dict`` with four keys; see :mod:`carnav_env.observation` for the layouts.
+
+    | key | shape, dtype | meaning |
+    |---|---|---|
+    | ``scan`` | ``(n_beams,)`` float32 | laser ranges [m], beam 0 at −fov/2 (right) |
+    | ``grid`` | ``(1, 64, 64)`` uint8 | egocentric crop of the occupancy-probability map |
+    | ``state`` | ``(10,)`` float32 | goal, target velocity, speed, steering angle, yaw rate |
+    | ``obstacles`` | ``(48,)`` float32 | 8 nearest tracks × (x, y, vx, vy, radius, valid) |
+
+    ``state`` entries are in :data:`~carnav_env.observation.STATE_FIELDS` order,
+    ``obstacles`` rows in :data:`~carnav_env.observation.OBSTACLE_FIELDS` order (body
+    frame of the estimated pose, nearest first, empty rows all 0).
+
+    The grid, the tracks and the goal coordinates use the pose *estimated* from
+    GNSS + IMU and the scans, never the ground truth.
 
     ## Rewards
     Weighted named terms ``progress``, ``collision``, ``goal``, ``time`` and
@@ -126,10 +138,10 @@ class CarNavEnv(gym.Env):
         self.observation_space = observation_space(config)
         self.action_space = action_space()
 
-        self._state_low, self._state_high = state_bounds(config)
         self._world = World(config.vehicle)
         self.layout: Layout | None = None
-        self.perception: perception_mod.PerceptionPipeline | None = None
+        self.observer: ObservationBuilder | None = None
+        """Perception + observation assembly (made at the first reset, which gives the grid)."""
         self.last_scan_points = np.zeros((0, 2))
         self._use_rk4 = config.integrator == "rk4"
         v = config.vehicle
@@ -151,11 +163,11 @@ class CarNavEnv(gym.Env):
         self._dynamic = layout.is_dynamic
         self._target = layout.target_at(0.0)
 
-        spec = perception_mod.GridSpec.covering(layout.bounds, cfg.grid)
-        if self.perception is None:
-            self.perception = perception_mod.PerceptionPipeline(cfg, spec)
+        spec = GridSpec.covering(layout.bounds, cfg.grid)
+        if self.observer is None:
+            self.observer = ObservationBuilder(cfg, spec)
         else:
-            self.perception.reset(spec)
+            self.observer.reset(spec)
         self._gnss_state: sensors.GnssState | None = None
 
         self._vstate = state_from_centre(layout.start, 0.0, cfg.vehicle)
@@ -255,6 +267,11 @@ class CarNavEnv(gym.Env):
             t=self._sim_time,
         )
 
+    @property
+    def perception(self) -> PerceptionPipeline | None:
+        """The perception pipeline (grid, tracker) behind the observations; None before reset."""
+        return None if self.observer is None else self.observer.perception
+
     # ---------------------------------------------------------------- internals
     def _observe(self) -> dict[str, np.ndarray]:
         cfg = self.config
@@ -264,25 +281,21 @@ class CarNavEnv(gym.Env):
             self._pose, cfg.gnss, self._gnss_state, self._sim_time, rng
         )
         attitude = sensors.imu_attitude(self._pose, cfg.imu, rng)
-        result = self.perception.step(ranges, fix, attitude)
-        self._estimated_pose = result.pose
-        self.last_scan_points = result.points
         target_velocity = (
             self.layout.target_velocity_at(self._sim_time) if self._dynamic else (0.0, 0.0)
         )
-        return assemble_observation(
+        obs, result = self.observer.observe(
             ranges,
-            result.pose,
-            result.crop,
-            self._target,
-            self._speed,
-            self._steer,
-            cfg,
-            self._state_low,
-            self._state_high,
-            target_velocity,
-            result.obstacles,
+            fix,
+            attitude,
+            target=self._target,
+            speed=self._speed,
+            steer=self._steer,
+            target_velocity=target_velocity,
         )
+        self._estimated_pose = result.pose
+        self.last_scan_points = result.points
+        return obs
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
         return {

@@ -4,15 +4,17 @@ Every tick ``k`` at time ``t_k`` (:meth:`RealTimeAdapter.step`):
 
 1. snapshot the latest samples of every driver and read the actuator feedback;
 2. freshness and validity checks (:class:`hw.safety.FreshnessMonitor`);
-3. build the observation exactly as the env does (:class:`hw.observation.ObservationBuilder`:
-   the same :class:`carnav_env.perception.PerceptionPipeline`, the same ``state``);
+3. build the observation with the env's own builder
+   (:class:`carnav_env.observe.ObservationBuilder`: the same perception, the same
+   observation dict) from the samples in the env's types (:mod:`hw.observation`);
    a scan is integrated into the grid only once, and only with a valid fix;
 4. advance the latched state machine; only in ACTIVE is ``policy.predict`` called,
    and a NaN/inf/ill-shaped action or an exception latches a fault in the same tick;
-5. turn the normalised action into drive commands with the env's limits —
-   ``u1 = a₀·v_max``, ``φ̇ = a₁·φ̇_max`` integrated into the steering-position command
-   ``φ_k = φ_{k−1} + φ̇·dt`` — and condition them (saturation, rate limits, speed cap
-   while GNSS-degraded; a ramp to zero while STOPPING);
+5. decode the normalised action with the env's decoder
+   (:func:`carnav_env.action.decode_action`: ``u1 = a₀·v_max``, ``φ̇ = a₁·φ̇_max``),
+   integrate φ̇ into the steering-position command ``φ_k = φ_{k−1} + φ̇·dt`` and
+   condition both (saturation, rate limits, speed cap while GNSS-degraded; a ramp
+   to zero while STOPPING);
 6. write the command, toggle the heartbeat (not in FAULT), log the tick.
 
 :meth:`RealTimeAdapter.run` calls ``step`` on absolute deadlines (``next += dt`` on
@@ -35,7 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from carnav_env.perception import GridSpec
+from carnav_env.action import decode_action
+from carnav_env.observe import ObservationBuilder
+from carnav_env.perception import GridSpec, PerceptionResult
 from carnav_env.sensors import (
     Attitude,
     GnssFix,
@@ -47,7 +51,7 @@ from hw.clock import Clock
 from hw.config import HwConfig
 from hw.drivers.actuators import ActuatorBackend
 from hw.drivers.base import LatestSlot
-from hw.observation import ObservationBuilder, Observed, to_attitude, to_gnss_fix
+from hw.observation import env_ranges, to_attitude, to_gnss_fix
 from hw.safety import (
     Command,
     CommandConditioner,
@@ -80,6 +84,16 @@ class SensorHub:
             ins=None if self.ins is None else self.ins.latest(),
             feedback=feedback,
         )
+
+
+@dataclass(frozen=True)
+class Observed:
+    """One tick's observation and what produced it."""
+
+    obs: dict[str, np.ndarray]
+    result: PerceptionResult
+    distance_to_goal: float
+    """Distance from the *estimated* car centre to the target [m]."""
 
 
 @dataclass(frozen=True)
@@ -164,7 +178,9 @@ class RealTimeAdapter:
         self.truth_pose = truth_pose
         self.dt = env.dt
         self.spec = GridSpec.covering(config.bounds, env.grid)
-        self.builder = ObservationBuilder(env, self.spec, config.target)
+        self.builder = ObservationBuilder(env, self.spec)
+        self.target: tuple[float, float] = config.target
+        """Target (x east, y north) in the tangent plane [m]; a mission may move it."""
         self.monitor = FreshnessMonitor(
             config.safety, require_ins=config.position_source == "mip-nav"
         )
@@ -195,16 +211,19 @@ class RealTimeAdapter:
         env = self.config.env
         lat, lon, h = env.gnss.origin_lat_deg, env.gnss.origin_lon_deg, env.gnss.origin_h
         ranges = np.full(env.lidar.n_beams, env.lidar.max_range, dtype=np.float32)
-        observed = self.builder.build(
-            ranges, GnssFix(lat, lon, h, 0.0, True), Attitude(0.0, 0.0, 0.0), 0.0, 0.0
+        obs, _ = self.builder.observe(
+            ranges,
+            GnssFix(lat, lon, h, 0.0, True),
+            Attitude(0.0, 0.0, 0.0),
+            target=self.target,
+            speed=0.0,
+            steer=0.0,
         )
         try:
-            self.policy.predict(
-                observed.obs, state=None, episode_start=np.array([True]), deterministic=True
-            )
+            self.policy.predict(obs, state=None, episode_start=np.array([True]), deterministic=True)
         except Exception:  # noqa: BLE001 - a failing policy is caught again in the first tick
             pass
-        self.builder.perception.reset()
+        self.builder.reset()
 
     # ------------------------------------------------------------------ helpers
     def _position_fix(self, snap: SensorSnapshot, health: Health, t: float) -> GnssFix | None:
@@ -240,21 +259,23 @@ class RealTimeAdapter:
         new_scan = snap.scan.stamp.seq != self._last_scan_seq
         steer = snap.feedback.steering_angle if snap.feedback is not None else self.cmd.steer
         try:
-            observed = self.builder.build(
-                self.builder.ranges(snap.scan),
+            obs, result = self.builder.observe(
+                env_ranges(snap.scan, self.config.env.lidar),
                 fix,
                 to_attitude(snap.imu),
-                self.cmd.speed,
-                steer,
+                target=self.target,
+                speed=self.cmd.speed,
+                steer=steer,
                 integrate=new_scan and scan_fresh,
             )
         except ValueError as exc:
             extra.append(Issue("perception", "invalid", str(exc)))
             return None
         self._last_scan_seq = snap.scan.stamp.seq
-        self._est_pose = observed.result.pose
+        self._est_pose = result.pose
         self._est_time = t
-        return observed
+        distance = math.dist(self.target, (float(result.pose[0]), float(result.pose[1])))
+        return Observed(obs, result, distance)
 
     def _tracking_issue(self, feedback, t: float) -> Issue | None:
         """Steering encoder vs command error beyond its limit for too long (PROTOCOLS §6)."""
@@ -272,7 +293,10 @@ class RealTimeAdapter:
             return Issue("actuator", "mismatch", f"steering error {err:.3f} rad", latching=True)
         return None
 
-    def _decide(self, observed: Observed) -> tuple[tuple[float, float] | None, Issue | None]:
+    def _decide(
+        self, observed: Observed
+    ) -> tuple[tuple[float, float] | None, tuple[float, float] | None, Issue | None]:
+        """``(action, (u1, φ̇), None)`` from the policy, or ``(None, None, issue)``."""
         try:
             action, self._policy_state = self.policy.predict(
                 observed.obs,
@@ -281,14 +305,14 @@ class RealTimeAdapter:
                 deterministic=True,
             )
         except Exception as exc:  # noqa: BLE001 - any policy failure must stop the car
-            return None, Issue("policy", "exception", f"{type(exc).__name__}: {exc}", True)
+            return None, None, Issue("policy", "exception", f"{type(exc).__name__}: {exc}", True)
         self._episode_start = False
+        try:
+            drive = decode_action(action, self.config.env.vehicle)
+        except (TypeError, ValueError) as exc:  # ill-shaped, NaN, inf or not numbers
+            return None, None, Issue("policy", "invalid", str(exc), True)
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != (2,):
-            return None, Issue("policy", "invalid", f"action shape {a.shape}", True)
-        if not np.all(np.isfinite(a)):
-            return None, Issue("policy", "nan", f"action {a.tolist()}", True)
-        return (float(a[0]), float(a[1])), None
+        return (float(a[0]), float(a[1])), drive, None
 
     # ------------------------------------------------------------------ the tick
     def step(self, overrun: bool = False) -> TickRecord:
@@ -320,21 +344,19 @@ class RealTimeAdapter:
                 self.fsm.stop()
         state = self.fsm.update(t, health, tuple(extra), self.cmd.speed)
 
-        action = None
+        action = drive = None
         if state == SafetyState.ACTIVE:
             issue = None
             if observed is None:
                 issue = Issue("perception", "missing", "no observation")
             else:
-                action, issue = self._decide(observed)
+                action, drive, issue = self._decide(observed)
             if issue is not None:
                 extra.append(issue)
                 state = self.fsm.update(t, Health(health.issues), (issue,), self.cmd.speed)
 
-        veh = env.vehicle
-        if state == SafetyState.ACTIVE and action is not None:
-            u1 = min(max(action[0], -1.0), 1.0) * veh.max_speed
-            phidot = min(max(action[1], -1.0), 1.0) * veh.max_steer_rate
+        if state == SafetyState.ACTIVE and drive is not None:
+            u1, phidot = drive
             cap = self.config.safety.degraded_speed if health.gnss_degraded else None
             cmd = self.conditioner.condition(
                 self.cmd.steer + phidot * self.dt, u1, self.cmd, self.dt, cap

@@ -1,25 +1,21 @@
-"""Build the env's observation from real sensor samples (the sim ↔ real contract, PROTOCOLS §7).
+"""Real sensor samples in the env's types, for the shared observation path (PROTOCOLS §7).
 
-The laser scan is resampled onto the env's beams (:func:`resample_scan`), the
-GNSS fix and the IMU attitude go unchanged into the same
-:class:`carnav_env.perception.PerceptionPipeline` the env runs (Eqns 1–4, §2),
-and the observation dict is assembled by the env's own
-:func:`carnav_env.observation.assemble_observation`: goal in the body frame of the
-estimated pose, the last commanded front-axle speed, the measured steering angle
-and θ̇ = (u1/ℓ) sin φ.
+The hardware adapter builds its observation with the env's own
+:class:`carnav_env.observe.ObservationBuilder` (the same perception, Eqns 1–4, §2,
+and the same observation dict). What is specific to the vehicle lives here: the
+laser scan resampled onto the env's beams (:func:`env_ranges`, :func:`resample_scan`),
+and the decoded ``NavSatFix`` and ``Imu`` as the perception's
+:class:`~carnav_env.sensors.GnssFix` and :class:`~carnav_env.sensors.Attitude`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from carnav_env.config import CarNavConfig
-from carnav_env.observation import assemble_observation, state_bounds
-from carnav_env.perception import GridSpec, PerceptionPipeline, PerceptionResult
+from carnav_env.config import LidarConfig
 from carnav_env.sensors import Attitude, GnssFix, beam_angles
 from hw.types import Imu, LaserScan, NavSatFix
 
@@ -48,6 +44,11 @@ def resample_scan(
     return np.clip(out, 0.0, max_range).astype(np.float32)
 
 
+def env_ranges(scan: LaserScan, lidar: LidarConfig) -> NDArray[np.float32]:
+    """The scan on the env's beams (:func:`carnav_env.sensors.beam_angles`), a fresh array."""
+    return resample_scan(scan, beam_angles(lidar), lidar.max_range)
+
+
 def to_gnss_fix(fix: NavSatFix, fallback_h: float) -> GnssFix:
     """The perception's :class:`carnav_env.sensors.GnssFix` of a valid NavSatFix."""
     h = fix.altitude if math.isfinite(fix.altitude) else fallback_h
@@ -57,73 +58,3 @@ def to_gnss_fix(fix: NavSatFix, fallback_h: float) -> GnssFix:
 def to_attitude(imu: Imu) -> Attitude:
     """The perception's :class:`carnav_env.sensors.Attitude` (roll, pitch, NED yaw)."""
     return Attitude(imu.roll, imu.pitch, imu.yaw)
-
-
-@dataclass
-class Observed:
-    """One built observation and what produced it."""
-
-    obs: dict[str, np.ndarray]
-    result: PerceptionResult
-    distance_to_goal: float
-
-
-class ObservationBuilder:
-    """The env's observation assembly over a perception pipeline.
-
-    Args:
-        config: The env config the policy was trained with.
-        spec: Global grid geometry.
-        target: Target (x, y) in the tangent plane [m].
-    """
-
-    def __init__(self, config: CarNavConfig, spec: GridSpec, target: tuple[float, float]) -> None:
-        self.config = config
-        self.perception = PerceptionPipeline(config, spec)
-        self.target = (float(target[0]), float(target[1]))
-        self.angles = np.asarray(beam_angles(config.lidar), dtype=np.float64)
-        self._low, self._high = state_bounds(config)
-
-    def ranges(self, scan: LaserScan) -> NDArray[np.float32]:
-        """The scan resampled onto the env's beams."""
-        return resample_scan(scan, self.angles, self.config.lidar.max_range)
-
-    def build(
-        self,
-        ranges: NDArray[np.float32],
-        fix: GnssFix,
-        attitude: Attitude,
-        speed: float,
-        steer: float,
-        integrate: bool = True,
-    ) -> Observed:
-        """Run perception and assemble ``{"scan", "grid", "state"}`` like the env.
-
-        Args:
-            ranges: Env-convention ranges (:meth:`ranges`).
-            fix: The GNSS fix (``valid=False`` holds the position without mapping).
-            attitude: IMU attitude.
-            speed: Front-axle speed commanded on the last tick [m/s].
-            steer: Measured steering angle [rad].
-            integrate: Update the grid with this scan (False when the scan is not new).
-
-        Raises:
-            ValueError: from the perception on malformed input.
-        """
-        if not integrate and fix.valid:
-            fix = fix._replace(valid=False)
-        result = self.perception.step(ranges, fix, attitude)
-        obs = assemble_observation(
-            np.array(ranges, dtype=np.float32),
-            result.pose,
-            result.crop,
-            self.target,
-            speed,
-            steer,
-            self.config,
-            self._low,
-            self._high,
-            obstacles=result.obstacles,
-        )
-        dx, dy = self.target[0] - float(result.pose[0]), self.target[1] - float(result.pose[1])
-        return Observed(obs, result, math.hypot(dx, dy))

@@ -20,6 +20,7 @@ rebuilds the observations with the same perception and logs them to a
 from __future__ import annotations
 
 import json
+import math
 import struct
 import threading
 import time
@@ -226,7 +227,7 @@ def replay_to_rerun(path: str | Path, recorder, config=None, layout=None) -> int
     """Replay a raw log and log its observations to an ``EpisodeRecorder``.
 
     Each decoded scan is combined with the latest fix and attitude recorded before
-    it and run through the same :class:`hw.observation.ObservationBuilder` as the
+    it and run through the same :class:`carnav_env.observe.ObservationBuilder` as the
     live adapter; poses are the estimated ones (no ground truth on a vehicle).
 
     Args:
@@ -240,16 +241,17 @@ def replay_to_rerun(path: str | Path, recorder, config=None, layout=None) -> int
     """
     import numpy as np
 
+    from carnav_env.observe import ObservationBuilder
     from carnav_env.scenarios import Layout
     from hw.config import HwConfig
-    from hw.observation import ObservationBuilder, to_attitude, to_gnss_fix
+    from hw.observation import env_ranges, to_attitude, to_gnss_fix
 
     cfg = config or HwConfig()
     res = replay(path, config)
-    builder = ObservationBuilder(cfg.env, _spec(cfg), cfg.target)
+    builder = ObservationBuilder(cfg.env, _spec(cfg))
     if layout is None:
         layout = Layout(np.zeros((0, 3)), (), (0.0, 0.0, 0.0), cfg.target, cfg.bounds)
-    recorder.begin_episode(layout, cfg.env, builder.perception.spec, title=f"replay {path}")
+    recorder.begin_episode(layout, cfg.env, builder.spec, title=f"replay {path}")
     fixes = sorted(
         res.nmea_fix + res.gps_fix if cfg.position_source != "mip-nav" else res.nav_fix,
         key=lambda f: f.stamp.host_time,
@@ -272,23 +274,25 @@ def replay_to_rerun(path: str | Path, recorder, config=None, layout=None) -> int
         tick = ticks.get(round(t, 6), {})
         speed = float(tick.get("speed", 0.0) or 0.0)
         steer = float(tick.get("steer", 0.0) or 0.0)
-        obs = builder.build(
-            builder.ranges(scan),
+        _, result = builder.observe(
+            env_ranges(scan, cfg.env.lidar),
             to_gnss_fix(good, cfg.env.gnss.origin_h),
             to_attitude(imus[ii]),
-            speed,
-            steer,
+            target=cfg.target,
+            speed=speed,
+            steer=steer,
         )
+        pose = result.pose
         recorder.log_step(
             steps,
             t,
-            obs.result.pose,
-            estimated_pose=obs.result.pose,
+            pose,
+            estimated_pose=pose,
             steer=steer,
             speed=speed,
-            distance_to_goal=obs.distance_to_goal,
-            scan_points=obs.result.points,
-            crop=obs.result.crop,
+            distance_to_goal=math.dist(cfg.target, (float(pose[0]), float(pose[1]))),
+            scan_points=result.points,
+            crop=result.crop,
             grid=builder.perception.grid.probability,
         )
         steps += 1
