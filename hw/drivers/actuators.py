@@ -1,4 +1,4 @@
-"""The actuator backend interface, the volt scaling and the backend factory (PROTOCOLS §4).
+"""The actuator backend interface and the backend factory (PROTOCOLS §4).
 
 :class:`ActuatorBackend` is what the adapter drives: ``enable``, ``disable``,
 ``write(steer, speed)`` (steering-position and drive-velocity commands in SI
@@ -8,14 +8,12 @@ relay), ``read_feedback`` and ``close``. Backends: NI-DAQmx analog outputs
 (:mod:`hw.emulators.fake_daq`) in emulation; a CANopen CiA 402 backend can be
 added behind the same protocol.
 
-Scaling (Copley analog command, §4.4): ``v = clamp(cmd / cmd_at_10V · 10, ±v_lim)``.
-For the rear-wheel-drive ATV the traction drive gets the rear-axle speed
-``v_rear = u1·cos φ`` (ALGORITHMS §4.1).
+The volt scaling of the commands is a protocol of its own
+(:mod:`hw.protocols.analog`).
 """
 
 from __future__ import annotations
 
-import math
 from typing import Protocol, runtime_checkable
 
 from hw.clock import Clock
@@ -54,34 +52,6 @@ class ActuatorBackend(Protocol):
     def close(self) -> None:
         """Write 0 V, disable and release the hardware."""
         ...
-
-
-def _clamp(v: float, lim: float) -> float:
-    return min(max(v, -lim), lim)
-
-
-def command_to_volts(steer: float, speed: float, cfg: ActuatorConfig) -> tuple[float, float]:
-    """Steering and drive voltages for a command (clamped to ±``volt_limit``).
-
-    Raises:
-        ValueError: on a non-finite command (the safety layer never sends one).
-    """
-    if not (math.isfinite(steer) and math.isfinite(speed)):
-        raise ValueError(f"command steer={steer!r}, speed={speed!r} must be finite")
-    drive = speed * math.cos(steer) if cfg.speed_reference == "rear" else speed
-    v_steer = _clamp(steer / cfg.steer_at_10v * 10.0, cfg.volt_limit)
-    v_drive = _clamp(drive / cfg.speed_at_10v * 10.0, cfg.volt_limit)
-    return v_steer, v_drive
-
-
-def volts_to_command(v_steer: float, v_drive: float, cfg: ActuatorConfig) -> tuple[float, float]:
-    """Inverse of :func:`command_to_volts` (what the drives do with the voltages)."""
-    steer = v_steer / 10.0 * cfg.steer_at_10v
-    drive = v_drive / 10.0 * cfg.speed_at_10v
-    if cfg.speed_reference == "rear":
-        c = math.cos(steer)
-        return steer, drive / c if c > 1e-6 else 0.0
-    return steer, drive
 
 
 def make_backend(cfg: ActuatorConfig, clock: Clock) -> ActuatorBackend:

@@ -17,7 +17,7 @@ import math
 
 from hw.clock import Clock
 from hw.config import ActuatorConfig
-from hw.drivers.actuators import command_to_volts
+from hw.protocols.analog import MIN_COS_STEER, command_to_volts
 from hw.types import ActuatorFeedback, Stamp
 
 
@@ -129,7 +129,7 @@ class DaqmxBackend:
         speed = self._speed
         if cfg.speed_reference == "rear":
             c = math.cos(steer)
-            speed = speed / c if c > 1e-6 else 0.0
+            speed = speed / c if c > MIN_COS_STEER else 0.0
         return ActuatorFeedback(Stamp(t, 0), steer, speed, self._enabled)
 
     def close(self) -> None:

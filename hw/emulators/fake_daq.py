@@ -1,7 +1,7 @@
 """A fake NI DAQ: the :class:`hw.drivers.actuators.ActuatorBackend` of the emulated vehicle.
 
 It converts the commands to volts exactly like the real backend
-(:func:`hw.drivers.actuators.command_to_volts`, clamping included), hands what the
+(:func:`hw.protocols.analog.command_to_volts`, clamping included), hands what the
 drives would make of those volts to the :class:`hw.emulators.plant.SimPlant`, and
 reads the "encoders" back from the plant's truth. It records every write, enable
 change and heartbeat edge for the tests.
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 from hw.clock import Clock
 from hw.config import ActuatorConfig
-from hw.drivers.actuators import command_to_volts, volts_to_command
 from hw.emulators.plant import SimPlant
+from hw.protocols.analog import command_to_volts, volts_to_command
 from hw.types import ActuatorFeedback, Stamp
 
 

@@ -1,14 +1,12 @@
 """Safety layer units: freshness, conditioning, the latched state machine, heartbeat."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from carnav_env.config import VehicleParams
 from hw.config import ActuatorConfig, HwConfig, SafetyConfig
-from hw.drivers.actuators import command_to_volts, volts_to_command
 from hw.safety import (
     Command,
     CommandConditioner,
@@ -178,17 +176,6 @@ def test_heartbeat_toggles_only_while_alive():
     hb = Heartbeat()
     assert [hb.tick(True) for _ in range(4)] == [True, False, True, False]
     assert [hb.tick(False) for _ in range(3)] == [False, False, False]
-
-
-def test_volt_scaling_round_trip_and_clamp():
-    cfg = ActuatorConfig(steer_at_10v=math.radians(40), speed_at_10v=3.0, volt_limit=9.5)
-    vs, vd = command_to_volts(math.radians(20), 1.5, cfg)
-    assert vs == pytest.approx(5.0)
-    assert vd == pytest.approx(1.5 * math.cos(math.radians(20)) / 3.0 * 10.0)  # rear speed
-    assert volts_to_command(vs, vd, cfg) == pytest.approx((math.radians(20), 1.5))
-    assert command_to_volts(1.0, 10.0, cfg) == (9.5, 9.5)
-    front = replace(cfg, speed_reference="front")
-    assert command_to_volts(0.3, 1.5, front)[1] == pytest.approx(5.0)
 
 
 def test_config_validation_names_the_field():
