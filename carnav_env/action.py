@@ -1,4 +1,9 @@
-"""Action part of ``CarNav-v0``: normalised [-1, 1]² → (front-axle speed, steering rate)."""
+"""Action part of ``CarNav-v0``: normalised [-1, 1]² → (front-axle speed, steering rate).
+
+The env and the hardware adapter (:mod:`hw.adapter`) both turn a policy's action
+into drive commands with :func:`decode_action`; its inverse, for planners that
+produce physical commands, is :func:`controllers.steering.to_action`.
+"""
 
 from __future__ import annotations
 
@@ -38,9 +43,3 @@ def decode_action(action: object, vehicle: VehicleParams) -> tuple[float, float]
     s = min(max(a0, -1.0), 1.0)
     r = min(max(a1, -1.0), 1.0)
     return s * vehicle.max_speed, r * vehicle.max_steer_rate
-
-
-def encode_action(u1: float, steer_rate: float, vehicle: VehicleParams) -> np.ndarray:
-    """Inverse of :func:`decode_action`, saturated to [-1, 1] (float32)."""
-    a = np.array([u1 / vehicle.max_speed, steer_rate / vehicle.max_steer_rate], dtype=np.float32)
-    return np.clip(a, -1.0, 1.0, out=a)

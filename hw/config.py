@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from carnav_env.config import CarNavConfig, from_dict, load_toml
+from carnav_env.config import CarNavConfig, load_toml
 from carnav_env.validate import invalid, is_number, positive, positive_or_inf
 
 
@@ -296,8 +296,3 @@ class HwConfig:
 def load_hw_config(path: str | Path) -> HwConfig:
     """Load an :class:`HwConfig` from TOML (unknown keys are errors)."""
     return load_toml(HwConfig, path)
-
-
-def hw_config_from_dict(data: dict) -> HwConfig:
-    """Build an :class:`HwConfig` from a nested dict (unknown keys are errors)."""
-    return from_dict(HwConfig, data)

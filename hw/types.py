@@ -1,8 +1,8 @@
 """Typed, timestamped samples that the drivers publish (PROTOCOLS.md §5.3, §7).
 
 Plain frozen dataclasses whose fields follow the ROS messages they mirror
-(``sensor_msgs/LaserScan``, ``NavSatFix``, ``Imu``, ``ackermann_msgs/AckermannDrive``)
-one for one, plus the stamp every sample carries. Units are SI, angles radians.
+(``sensor_msgs/LaserScan``, ``NavSatFix``, ``Imu``) one for one, plus the stamp
+every sample carries. Units are SI, angles radians.
 Vendor frames are kept where the rest of the project expects them: the attitude is
 stored as the device's NED Euler angles (what ``carnav_env``'s perception consumes,
 ALGORITHMS §1.3) and the ROS (ENU/FLU) orientation is derived from it (PROTOCOLS §2.7).
@@ -146,22 +146,6 @@ class InsStatus:
     def valid(self) -> bool:
         """Filter running with a valid solution and GPS available."""
         return self.filter_state == 2 and not self.status_flags & 0x0002
-
-
-@dataclass(frozen=True, slots=True)
-class AckermannCommand:
-    """A drive command, ``ackermann_msgs/AckermannDrive`` fields (PROTOCOLS §5.3)."""
-
-    stamp: Stamp
-    steering_angle: float
-    """Virtual front-wheel angle φ, + left [rad]."""
-    speed: float
-    """Front-axle speed u1, + forward [m/s] (the env's action convention)."""
-    steering_angle_velocity: float = 0.0
-    """Steering rate used this tick [rad/s]."""
-    acceleration: float = 0.0
-    """Speed change used this tick [m/s²]."""
-    jerk: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from carnav_env.scenarios import Layout
+from carnav_env.validate import check, finite, integer, positive
 from hw.adapter import RealTimeAdapter, SensorHub, TickRecord
 from hw.clock import Clock
 from hw.config import HwConfig
@@ -66,12 +67,21 @@ class EmulationConfig:
     """Longest wait for every driver to connect at start-up [wall s]."""
 
     def __post_init__(self) -> None:
+        o = type(self).__name__
         for name in ("scan_hz", "nmea_hz"):
             v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"EmulationConfig.{name}={v!r} must be > 0 or None")
-        if self.dialect not in ("A", "B"):
-            raise ValueError(f"EmulationConfig.dialect={self.dialect!r} must be 'A' or 'B'")
+            if v is not None:
+                positive(o, **{name: v})
+        integer(o, "ahrs_hz", self.ahrs_hz, 1)
+        integer(o, "gps_hz", self.gps_hz, 1)
+        check(self.dialect in ("A", "B"), o, "dialect", self.dialect, "must be 'A' or 'B'")
+        finite(o, geoid_sep=self.geoid_sep)
+        positive(
+            o,
+            recv_timeout=self.recv_timeout,
+            sync_timeout=self.sync_timeout,
+            connect_timeout=self.connect_timeout,
+        )
 
 
 class EmulatedVehicle:

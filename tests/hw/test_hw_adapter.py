@@ -16,7 +16,7 @@ from controllers import make_policy
 from hw.adapter import RealTimeAdapter
 from hw.clock import ManualClock, ScaledClock
 from hw.config import HwConfig, SafetyConfig
-from hw.emulators.vehicle import EmulatedVehicle, run_free, run_lockstep
+from hw.emulators.vehicle import EmulatedVehicle, EmulationConfig, run_free, run_lockstep
 from hw.safety import SafetyState
 
 S = SafetyState
@@ -230,3 +230,21 @@ def test_steering_that_does_not_follow_its_command_latches_a_fault():
         assert bad.state == S.STOPPING
         assert bad.t == pytest.approx(FAULT_K * adapter.dt + safety.steer_tracking_time)
         assert res.records[-1].state == S.FAULT
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("scan_hz", 0.0),
+        ("nmea_hz", float("nan")),
+        ("ahrs_hz", 2.5),
+        ("gps_hz", 0),
+        ("dialect", "C"),
+        ("geoid_sep", float("inf")),
+        ("sync_timeout", -1.0),
+    ],
+)
+def test_emulation_config_names_the_bad_setting(field, value):
+    with pytest.raises(ValueError, match=rf"EmulationConfig\.{field}=.* is invalid"):
+        EmulationConfig(**{field: value})
+    assert EmulationConfig(scan_hz=None, nmea_hz=12.5).nmea_hz == 12.5
