@@ -209,6 +209,12 @@ class Clutter:
         reaches: list[float] = []
         circles: list[tuple[float, float, float]] = []
         boxes: list[tuple[float, float, float, float, float]] = []
+
+        def gap_to_obstacles(c: NDArray) -> float:
+            if not centres:
+                return math.inf
+            return float(np.min(np.hypot(*(np.array(centres) - c).T) - np.array(reaches)))
+
         for a, b in zip(path[:-1], path[1:], strict=True):
             leg = b - a
             length = float(np.hypot(*leg))
@@ -227,15 +233,11 @@ class Clutter:
                     else:
                         r = rng.uniform(self.min_size, self.max_size)
                         reach = r
-                    if np.min(np.hypot(*(path - c).T)) - reach < self.clearance:
-                        continue
                     if (
-                        centres
-                        and np.min(np.hypot(*(np.array(centres) - c).T) - np.array(reaches)) - reach
-                        < self.passage
+                        np.min(np.hypot(*(path - c).T)) - reach < self.clearance
+                        or gap_to_obstacles(c) - reach < self.passage
+                        or (fence is not None and fence.clearance(*c) - reach < self.passage)
                     ):
-                        continue
-                    if fence is not None and fence.clearance(*c) - reach < self.passage:
                         continue
                     centres.append(c)
                     reaches.append(reach)

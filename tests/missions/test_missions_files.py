@@ -214,6 +214,15 @@ def test_an_entity_expansion_bomb_is_refused_quickly():
         parse_gpx(text)
 
 
+def test_deeply_nested_documents_are_refused():
+    with pytest.raises(MissionError, match=r"^<plan>: malformed JSON \(nested too deeply\)$"):
+        parse_plan("[" * 100_000)
+    with pytest.raises(MissionError, match=r"^<toml>: malformed TOML \(nested too deeply\)$"):
+        parse_toml("a = " + "[" * 100_000)
+    with pytest.raises(MissionError, match=r"^<gpx>: malformed XML"):
+        parse_gpx("<a>" * 100_000)
+
+
 def test_loader_options_are_checked():
     with pytest.raises(
         ValueError, match=r"parse_gpx.spacing=3.0 is invalid: must be at least twice"
