@@ -96,8 +96,9 @@ def rasterised_free_space(circles, boxes, bounds, robot_radius, res=0.25):
 @pytest.mark.parametrize("seed", range(6))
 def test_clutter_keeps_its_distances_and_every_leg_drivable(seed):
     rng = np.random.default_rng(seed)
-    m = sample(seed, max_length=400.0, min_length=300.0)
-    clutter = Clutter(density=6.0, spread=3.0)
+    # a tight fence and a wide spread, so that the fence check matters too
+    m = sample(seed, max_length=400.0, min_length=300.0, fence_margin=8.0)
+    clutter = Clutter(density=6.0, spread=6.0)
     circles, boxes = clutter.place(rng, m.path_xy, m.fence)
     assert circles.shape[1] == 3 and boxes.shape[1] == 5
     n = len(circles) + len(boxes)

@@ -68,6 +68,30 @@ def test_clearance_matches_shapely(seed):
         assert np.array_equal(got[clear], want[clear])
 
 
+INTEGER_POLYGONS = [
+    [(0, 0), (8, 0), (8, 6), (6, 6), (6, 2), (4, 4), (2, 2), (2, 6), (0, 6)],  # a comb
+    [(0, 0), (4, 2), (8, 0), (6, 4), (8, 8), (4, 6), (0, 8), (2, 4)],  # a four-point star
+    [(0, 3), (3, 0), (6, 3), (3, 6)],  # a diamond: every vertex level with a neighbour's
+    [(0, 0), (9, 0), (9, 1), (1, 1), (1, 2), (9, 2), (9, 3), (0, 3)],  # an S-bend
+]
+
+
+@pytest.mark.parametrize("vertices", INTEGER_POLYGONS)
+def test_points_level_with_vertices(vertices):
+    # Integer vertices and integer points: rays through vertices, points on edges and corners.
+    poly = np.array(vertices, dtype=float)
+    fence = Geofence(poly)
+    lo, hi = poly.min(axis=0) - 2, poly.max(axis=0) + 2
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    want = brute_clearance(pts, poly)
+    got = fence.clearances(pts)
+    on_boundary = np.abs(want) < 1e-9
+    np.testing.assert_allclose(np.abs(got), np.abs(want), atol=1e-9)
+    assert np.array_equal(got[~on_boundary] > 0, want[~on_boundary] > 0)
+    assert np.any(np.isin(pts[:, 1], poly[:, 1]) & ~on_boundary)  # level with a vertex
+
+
 def test_margin_semantics_on_a_square():
     f = Geofence(SQUARE)
     assert f.clearance(5.0, 5.0) == 5.0 and f.clearance(11.0, 5.0) == -1.0
