@@ -233,22 +233,20 @@ class Mission:
                 )
 
     def _check_fence(self) -> None:
-        if self.geofence is None:
+        fence = self.fence
+        if fence is None:
             return
-        if self.fence is None:  # pragma: no cover - fence is built whenever geofence is set
-            return
-        label = "the start" if self.start is not None else "the start (waypoints[0])"
-        c = self.fence.clearance(*self.start_xy)
+        label = "the start" if self.start is not None else "the start (the first waypoint)"
+        c = fence.clearance(*self.start_xy)
         if c < 0:
             raise MissionError(
                 f"does not contain {label}: it lies {-c:.2f} m outside", item="geofence"
             )
-        out = self.fence.clearances(self.waypoints_xy) < 0
-        if np.any(out):
-            k = int(np.flatnonzero(out)[0])
+        clearance = fence.clearances(self.waypoints_xy)
+        if np.any(clearance < 0):
+            k = int(np.flatnonzero(clearance < 0)[0])
             raise MissionError(
-                "lies outside the geofence "
-                f"({-self.fence.clearance(*self.waypoints_xy[k]):.2f} m beyond it)",
+                f"lies outside the geofence ({-clearance[k]:.2f} m beyond it)",
                 item=f"waypoints[{k}]",
                 waypoint=k,
             )

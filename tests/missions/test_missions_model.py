@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pymap3d
@@ -95,7 +98,7 @@ def test_fence_must_contain_the_start_and_every_waypoint():
     assert e.value.item == "waypoints[1]" and "outside the geofence (10.00 m beyond it)" in str(
         e.value
     )
-    with pytest.raises(MissionError, match="does not contain the start \\(waypoints\\[0\\]\\)"):
+    with pytest.raises(MissionError, match="does not contain the start \\(the first waypoint\\)"):
         Mission.from_xy(ORIGIN, [(-30.0, 0.0), (100.0, 0.0)], fence_xy=fence)
 
 
@@ -207,3 +210,27 @@ def test_from_xy_reproduces_its_points_and_paths():
     assert len(m2.path_xy) == 2 and m2.initial_course == pytest.approx(math.pi / 2, abs=1e-5)
     single = Mission((Waypoint(14.0, 100.0),))
     assert single.initial_course == 0.0 and list(single.speed_limits) == [math.inf]
+
+
+def test_missions_pickle_with_their_cached_plane_and_fence():
+    # Vector envs ship their arguments to worker processes.
+    m = square_mission(fence_xy=[(-20.0, -20.0), (150.0, -20.0), (150.0, 150.0), (-20.0, 150.0)])
+    assert m.fence is not None and m.plane is not None
+    again = pickle.loads(pickle.dumps(m))
+    assert again == m and again.fence.clearance(0.0, 0.0) == m.fence.clearance(0.0, 0.0)
+    np.testing.assert_array_equal(again.waypoints_xy, m.waypoints_xy)
+
+
+def test_importing_missions_stays_light():
+    # The vehicle imports missions: no simulator, no plotting, and gpxpy only when a GPX is read
+    # (numba itself loads scipy's top package, so only scipy's subpackages count).
+    code = (
+        "import sys\n"
+        "import carnav_env.missions\n"
+        "heavy = ('gpxpy', 'pymunk', 'matplotlib', 'torch', 'scipy.spatial', 'scipy.ndimage',"
+        " 'scipy.stats', 'carnav_env.world', 'carnav_env.env', 'carnav_env.scenarios')\n"
+        "print(sorted(m for m in sys.modules if m.startswith(heavy)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
