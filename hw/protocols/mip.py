@@ -7,8 +7,10 @@ Pure and I/O-free.
   big-endian (§2.2). The checksum is the Fletcher-style pair of 8-bit running sums
   over everything from the first sync byte to the last payload byte.
 * :class:`MipStream` reassembles packets from serial reads (§2.6 parser outline:
-  search for the sync pair, drop *one* byte on a checksum mismatch, reject fields
-  whose length is < 2 or runs past the payload).
+  search for the sync pair, drop *one* byte on a checksum mismatch; in a packet
+  whose checksum passes, a field whose length is < 2 or runs past the payload is
+  rejected with the fields after it, the fields before it are kept, and the packet
+  is consumed whole).
 * Typed data sets used by the vehicle (§2.4): :class:`AhrsData` (0x80: accel,
   gyro, mag, Euler, timestamp), :class:`GpsData` (0x81: LLH, NED velocity, fix
   info) and :class:`NavData` (0x82: filter status, LLH, velocity, Euler, 1σ,
@@ -98,18 +100,24 @@ def encode_packet(packet: MipPacket) -> bytes:
     return head + fletcher(head)
 
 
-def _walk_fields(payload: bytes) -> tuple[MipField, ...]:
+def split_fields(payload: bytes) -> tuple[tuple[MipField, ...], str]:
+    """Walk a packet payload's fields up to the first malformed one (§2.6).
+
+    Returns the fields before the first bad one and why the walk stopped ("" when
+    every field is well formed). A field is bad when its header is cut off, its
+    ``len`` is below 2 or it runs past the payload.
+    """
     out = []
     pos = 0
     while pos < len(payload):
         if pos + 2 > len(payload):
-            raise MipError(f"truncated field header at payload byte {pos}")
+            return tuple(out), f"truncated field header at payload byte {pos}"
         flen, desc = payload[pos], payload[pos + 1]
         if flen < 2 or pos + flen > len(payload):
-            raise MipError(f"field 0x{desc:02X} length {flen} invalid at payload byte {pos}")
+            return tuple(out), f"field 0x{desc:02X} length {flen} invalid at payload byte {pos}"
         out.append(MipField(desc, bytes(payload[pos + 2 : pos + flen])))
         pos += flen
-    return tuple(out)
+    return tuple(out), ""
 
 
 def decode_packet(frame: bytes) -> MipPacket:
@@ -125,7 +133,10 @@ def decode_packet(frame: bytes) -> MipPacket:
         raise MipError(f"length byte {length} does not match {len(frame)} bytes")
     if fletcher(frame[:-2]) != frame[-2:]:
         raise MipError(f"checksum {frame[-2:].hex()} != {fletcher(frame[:-2]).hex()}")
-    return MipPacket(frame[2], _walk_fields(frame[4:-2]))
+    fields_, error = split_fields(frame[4:-2])
+    if error:
+        raise MipError(error)
+    return MipPacket(frame[2], fields_)
 
 
 @dataclass
@@ -137,10 +148,18 @@ class MipStreamStats:
     garbage_bytes: int = 0
     bad_checksums: int = 0
     bad_fields: int = 0
+    """Verified packets whose field walk stopped at a malformed field."""
+    last_error: str = ""
 
 
 class MipStream:
-    """Reassemble packets from a serial byte stream; ``feed`` never raises."""
+    """Reassemble packets from a serial byte stream; ``feed`` never raises.
+
+    A packet whose checksum passes is consumed whole: the checksum proves the
+    framing, so a malformed field rejects only itself and what follows it (the fields
+    before it are kept, ``bad_fields`` counts it), and the stream never rescans
+    inside a verified packet, where a ``75 65`` pair in float data could fake a frame.
+    """
 
     def __init__(self) -> None:
         self._buf = bytearray()
@@ -177,13 +196,10 @@ class MipStream:
                 self.stats.garbage_bytes += 1
                 del buf[:1]
                 continue
-            try:
-                fields_ = _walk_fields(frame[4:-2])
-            except MipError:
+            fields_, error = split_fields(frame[4:-2])
+            if error:
                 self.stats.bad_fields += 1
-                self.stats.garbage_bytes += 1
-                del buf[:1]
-                continue
+                self.stats.last_error = error
             del buf[:total]
             self.stats.packets += 1
             out.append(MipPacket(frame[2], fields_))

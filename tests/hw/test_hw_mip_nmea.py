@@ -105,6 +105,39 @@ def test_stream_splits_resyncs_and_skips_false_sync():
         assert s.stats.bad_checksums >= 1
 
 
+def _framed(descriptor_set: int, payload: bytes) -> bytes:
+    head = mip.SYNC + bytes((descriptor_set, len(payload))) + payload
+    return head + mip.fletcher(head)
+
+
+def test_verified_packet_keeps_the_fields_before_an_overlong_last_field():
+    # A GPS packet whose checksum passes: LLH and velocity, then an unknown field
+    # carrying a complete fake MIP frame in its data, then a last field whose length
+    # byte overruns the payload by 6 bytes.
+    gps = mip.GpsData(
+        llh=mip.GpsLlh(14.0361, 100.7281, 2.5, 27.0, 1.5, 3.0, 0x1F),
+        vel=mip.GpsVel(1.0, 2.0, -0.5, 2.25, 2.125, 63.5, 0.125, 2.0, 1),
+    )
+    good_fields = mip.encode_data(gps)[4:-2]
+    fake = mip.encode_data(mip.AhrsData(euler=mip.Euler(0.0, 0.0, 1.0)))
+    payload = good_fields + bytes((len(fake) + 2, 0x0D)) + fake + bytes((10, 0x0B, 1, 2))
+    packet = _framed(mip.SET_GPS, payload)
+    assert mip.fletcher(packet[:-2]) == packet[-2:]
+    with pytest.raises(MipError, match="length 10"):
+        mip.decode_packet(packet)  # the strict single-frame decoder still refuses it
+    for chunk in (1, 7, len(packet) + len(MIP_AHRS_EULER)):
+        s = MipStream()
+        data = packet + MIP_AHRS_EULER
+        out = [p for i in range(0, len(data), chunk) for p in s.feed(data[i : i + chunk])]
+        # The verified packet is consumed whole: no fake frame from inside it, no garbage.
+        assert [p.descriptor_set for p in out] == [mip.SET_GPS, mip.SET_AHRS]
+        assert [f.descriptor for f in out[0].fields] == [0x03, 0x05, 0x0D]
+        assert mip.decode_data(out[0]) == gps
+        assert mip.decode_data(out[1]).euler.yaw == pytest.approx(math.pi / 2)
+        assert (s.stats.bad_fields, s.stats.garbage_bytes, s.stats.bad_checksums) == (1, 0, 0)
+        assert s.stats.packets == 2 and "0x0B length 10" in s.stats.last_error
+
+
 def test_command_builders_and_acks():
     assert mip.decode_packet(mip.get_base_rate("ahrs")) == mip.decode_packet(
         MIP_CHECKSUM_VECTORS[0]
