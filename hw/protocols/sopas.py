@@ -1,49 +1,93 @@
-"""SICK LMS5xx SOPAS telegrams: CoLa A (ASCII) and CoLa B (binary) (PROTOCOLS.md §1).
+"""SICK LMS5xx SOPAS telegrams: CoLa A (ASCII) and CoLa B (binary) (docs/PROTOCOLS.md §1).
 
 Pure and I/O-free. Three layers:
 
-* framing: :func:`encode_frame` wraps a payload (``STX … ETX`` for CoLa A,
-  ``02 02 02 02 len payload xor`` for CoLa B, §1.2), and :class:`SopasStream`
-  reassembles frames from an arbitrary byte stream (§1.8 parser outline: restart a
-  CoLa A frame on a second STX, bound the CoLa B length, resync byte by byte on a
-  bad XOR, and also when a scan telegram that passed the weak XOR does not decode
-  to exactly its length);
-* commands: :class:`Command` with the argument widths of the commands the driver
-  and the emulator use (login, start/stop measurement, run, subscribe, poll,
-  ``sFA`` errors; §1.3–1.4);
-* scan data: :class:`ScanTelegram` encoder/decoder for ``sRA``/``sSN LMDscandata``
-  (§1.5–1.6), walking the counts in the telegram rather than fixed positions, and
-  :func:`to_laser_scan` converting it to a ROS-style :class:`hw.types.LaserScan`
-  with the −π/2 angle shift of §1.7 and the scale factor always applied.
+* framing (:mod:`hw.protocols.sopas_codec`): :func:`encode_frame` wraps a payload,
+  and :class:`SopasStream` reassembles frames from an arbitrary byte stream (§1.8
+  parser outline: restart a CoLa A frame on a second STX, bound the CoLa B length,
+  resync byte by byte on a bad XOR, and also when a scan telegram that passed the
+  weak XOR does not decode to exactly its length). Its work is linear in the bytes
+  fed, however they are chunked;
+* commands: :class:`Command` with the parameter layouts (:data:`COMMAND_ARGS`) of
+  the requests a SOPAS client sends an LMS5xx and of the device's replies, as SICK's
+  own driver (sick_scan_xd) sends them and real LMS511 captures answer them:
+  login, start/stop measurement, run, subscriptions, the device information and
+  configuration variables, ``sFA`` errors (§1.3–1.4a);
+* scan data (:mod:`hw.protocols.sopas_scan`): :class:`ScanTelegram` for
+  ``sRA``/``sSN LMDscandata`` (§1.5–1.6), :func:`to_laser_scan`, the scan modes.
 
 Every decoder raises only :class:`SopasError` on malformed input.
 """
 
 from __future__ import annotations
 
-import math
 import re
 import struct
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
+from hw.protocols.sopas_codec import (
+    COLA_B_HEADER,
+    ETX,
+    MAX_COLA_A_LENGTH,
+    MAX_COLA_B_LENGTH,
+    STX,
+    Dialect,
+    SopasError,
+    encode_frame,
+    printable,
+    reader,
+    writer,
+    xor,
+)
+from hw.protocols.sopas_scan import (
+    DEFAULT_MODE,
+    LMS5XX_MODES,
+    MAX_CHANNELS,
+    MAX_SAMPLES,
+    Channel,
+    ScanGeometry,
+    ScanMode,
+    ScanTelegram,
+    decode_scan,
+    encode_scan,
+    lms5xx_mode,
+    to_laser_scan,
+)
 
-from hw.types import LaserScan, Stamp
-
-Dialect = Literal["A", "B"]
-
-STX = 0x02
-ETX = 0x03
-COLA_B_HEADER = b"\x02\x02\x02\x02"
-MAX_COLA_B_LENGTH = 65536
-"""Longest accepted CoLa B payload [bytes] (§1.8: a 5-echo scan is under 20 kB)."""
-MAX_COLA_A_LENGTH = 65536
-"""Longest accepted CoLa A payload [bytes]."""
-MAX_SAMPLES = 10000
-"""Largest accepted sample count per channel (the LMS5xx sends at most 1 141)."""
-MAX_CHANNELS = 10
-"""Largest accepted channel count per block (5 echoes × DIST + RSSI)."""
+__all__ = [
+    "COLA_B_HEADER",
+    "COMMAND_ARGS",
+    "DEFAULT_MODE",
+    "ERROR_CODES",
+    "ETX",
+    "FIELD_COUNT",
+    "LMS5XX_MODES",
+    "LOGIN_AUTHORIZED_CLIENT",
+    "MAX_CHANNELS",
+    "MAX_COLA_A_LENGTH",
+    "MAX_COLA_B_LENGTH",
+    "MAX_SAMPLES",
+    "STX",
+    "Channel",
+    "Command",
+    "Dialect",
+    "Frame",
+    "ScanGeometry",
+    "ScanMode",
+    "ScanTelegram",
+    "SopasError",
+    "SopasStream",
+    "StreamStats",
+    "decode_frame",
+    "decode_payload",
+    "encode_command",
+    "encode_frame",
+    "encode_scan",
+    "lms5xx_mode",
+    "to_laser_scan",
+    "xor",
+]
 
 LOGIN_AUTHORIZED_CLIENT = (3, 0xF4724744)
 """``SetAccessMode`` user level and password hash of "authorized client" (§1.4)."""
@@ -54,48 +98,20 @@ ERROR_CODES: dict[int, str] = {
     3: "unknown variable",
     4: "local condition failed",
     5: "invalid data",
+    6: "unknown error",
+    7: "buffer overflow",
+    8: "buffer underflow",
+    9: "unknown type",
     10: "variable write access denied",
+    11: "unknown command for name server",
     12: "unknown CoLa command",
     13: "server busy",
+    14: "flex array out of bounds",
+    15: "unknown event",
+    16: "CoLa A value overflow",
+    17: "CoLa A invalid character",
 }
-"""``sFA`` error codes (sick_scan_xd SopasBase.cpp, §1.3)."""
-
-
-class SopasError(ValueError):
-    """A malformed or unsupported SOPAS telegram."""
-
-
-# ---------------------------------------------------------------------------
-# framing
-
-
-def encode_frame(payload: bytes, dialect: Dialect) -> bytes:
-    """Wrap a telegram payload in its CoLa A or CoLa B frame.
-
-    Raises:
-        SopasError: a CoLa A payload with non-printable bytes, or an over-long payload.
-    """
-    if dialect == "A":
-        if len(payload) > MAX_COLA_A_LENGTH or not _printable(payload):
-            raise SopasError(f"CoLa A payload must be printable ASCII ≤ 64 KiB: {payload[:40]!r}")
-        return bytes([STX]) + payload + bytes([ETX])
-    if dialect == "B":
-        if len(payload) > MAX_COLA_B_LENGTH:
-            raise SopasError(f"CoLa B payload too long: {len(payload)} bytes")
-        return COLA_B_HEADER + struct.pack(">I", len(payload)) + payload + bytes([xor(payload)])
-    raise SopasError(f"dialect must be 'A' or 'B', got {dialect!r}")
-
-
-def xor(payload: bytes) -> int:
-    """CoLa B checksum: XOR of all payload bytes."""
-    out = 0
-    for b in payload:
-        out ^= b
-    return out
-
-
-def _printable(data: bytes) -> bool:
-    return all(0x20 <= b <= 0x7E for b in data)
+"""``sFA`` error codes (sick_scan_xd ``SopasBase.cpp``, §1.3)."""
 
 
 @dataclass(frozen=True)
@@ -125,35 +141,55 @@ class StreamStats:
     last_error: str = ""
 
 
+_DELIMITERS = re.compile(rb"[\x02\x03]")
+
+
 class SopasStream:
     """Reassemble and decode telegrams from a TCP byte stream (§1.8, §1.9).
 
     ``feed`` never raises: malformed input is counted in :attr:`stats` and skipped.
-    Each call does work bounded by the bytes held, so it cannot hang.
+    The work is linear in the bytes fed: a CoLa A frame in progress remembers how far
+    it was searched for its ETX, so a 16 kB telegram arriving one byte per read costs
+    no more than one arriving whole.
 
     Args:
         dialect: accept only this dialect, or ``None`` to detect it per frame
             (``02 02 02 02`` = CoLa B, a single ``02`` = CoLa A).
+        decode: ``False`` returns each frame's payload as a :class:`Frame` without
+            decoding it (a server answers undecodable requests itself).
     """
 
-    def __init__(self, dialect: Dialect | None = None) -> None:
+    def __init__(self, dialect: Dialect | None = None, decode: bool = True) -> None:
         if dialect not in (None, "A", "B"):
             raise ValueError(f"dialect must be None, 'A' or 'B', got {dialect!r}")
         self.dialect = dialect
+        self.decode = decode
         self.stats = StreamStats()
         self._buf = bytearray()
+        self._a_scanned = 0
+        """Bytes of the CoLa A frame at the buffer start already searched (0 = none)."""
         self.last_dialect: Dialect | None = None
         """Dialect of the last decoded frame."""
 
     def reset(self) -> None:
         """Drop buffered bytes (after a reconnect)."""
         self._buf.clear()
+        self._a_scanned = 0
 
-    def feed(self, data: bytes) -> list[Command | ScanTelegram]:
+    def feed(self, data: bytes) -> list[Command | ScanTelegram | Frame]:
         """Add received bytes; return every telegram completed by them."""
         self.stats.bytes_in += len(data)
+        if (
+            self._a_scanned
+            and _DELIMITERS.search(data) is None
+            and len(self._buf) + len(data) <= MAX_COLA_A_LENGTH + 1
+        ):
+            # A CoLa A frame in progress and no STX/ETX in the new bytes: nothing completes.
+            self._buf += data
+            self._a_scanned = len(self._buf)
+            return []
         self._buf += data
-        out: list[Command | ScanTelegram] = []
+        out: list[Command | ScanTelegram | Frame] = []
         while True:
             item = self._next()
             if item is None:
@@ -163,10 +199,13 @@ class SopasStream:
 
     def _drop(self, n: int) -> None:
         del self._buf[:n]
+        self._a_scanned = 0
 
-    def _next(self) -> Command | ScanTelegram | object | None:
+    def _next(self) -> Command | ScanTelegram | Frame | object | None:
         """Try to take one frame off the buffer; ``None`` = need more bytes."""
         buf = self._buf
+        if self._a_scanned:
+            return self._next_a()
         start = buf.find(STX)
         if start < 0:
             self.stats.garbage_bytes += len(buf)
@@ -186,9 +225,17 @@ class SopasStream:
             self.stats.garbage_bytes += 1
             self._drop(1)
             return _SKIP
+        self._a_scanned = 1
         return self._next_a()
 
-    def _next_b(self) -> Command | ScanTelegram | object | None:
+    def _finish(self, payload: bytes, dialect: Dialect) -> Command | ScanTelegram | Frame:
+        self.stats.frames += 1
+        self.last_dialect = dialect
+        if not self.decode:
+            return Frame(dialect, payload)
+        return decode_payload(payload, dialect)
+
+    def _next_b(self) -> Command | ScanTelegram | Frame | object | None:
         buf = self._buf
         if len(buf) < 8:
             return None
@@ -206,17 +253,16 @@ class SopasStream:
             self._resync()
             return _SKIP
         try:
-            msg = decode_payload(payload, "B")
+            msg = self._finish(payload, "B")
         except SopasError as exc:
             # The XOR is weak (§1.2): a frame with a wrong length can pass it. Treat a
             # telegram that does not decode to exactly its length as a framing error.
+            self.stats.frames -= 1
             self.stats.decode_errors += 1
             self.stats.last_error = str(exc)
             self._resync()
             return _SKIP
         self._drop(total)
-        self.stats.frames += 1
-        self.last_dialect = "B"
         return msg
 
     def _resync(self) -> None:
@@ -237,332 +283,129 @@ class SopasStream:
             self.stats.garbage_bytes += nxt + 1
             self._drop(nxt)
 
-    def _next_a(self) -> Command | ScanTelegram | object | None:
+    def _next_a(self) -> Command | ScanTelegram | Frame | object | None:
         buf = self._buf
-        for i in range(1, len(buf)):
-            b = buf[i]
-            if b == ETX:
-                payload = bytes(buf[1:i])
-                self._drop(i + 1)
-                try:
-                    msg = decode_payload(payload, "A")
-                except SopasError as exc:
-                    self.stats.decode_errors += 1
-                    self.stats.last_error = str(exc)
-                    return _SKIP
-                self.stats.frames += 1
-                self.last_dialect = "A"
-                return msg
-            if b == STX:
-                # A second STX before the ETX: the first frame was cut short.
-                self.stats.garbage_bytes += i
-                self._drop(i)
-                return _SKIP
-            if i > MAX_COLA_A_LENGTH:
+        limit = MAX_COLA_A_LENGTH + 2  # the ETX may follow a payload of MAX bytes
+        m = _DELIMITERS.search(buf, self._a_scanned, limit)
+        if m is None:
+            if len(buf) >= limit:
                 self.stats.oversize += 1
-                self.stats.garbage_bytes += i
-                self._drop(i)
+                self.stats.garbage_bytes += limit - 1
+                self._drop(limit - 1)
                 return _SKIP
-        return None
+            self._a_scanned = max(1, len(buf))
+            return None
+        i = m.start()
+        if buf[i] == STX:
+            # A second STX before the ETX: the first frame was cut short.
+            self.stats.garbage_bytes += i
+            self._drop(i)
+            return _SKIP
+        payload = bytes(buf[1:i])
+        self._drop(i + 1)
+        try:
+            return self._finish(payload, "A")
+        except SopasError as exc:
+            self.stats.frames -= 1
+            self.stats.decode_errors += 1
+            self.stats.last_error = str(exc)
+            return _SKIP
 
 
 _SKIP = object()
 
 
 # ---------------------------------------------------------------------------
-# field readers and writers shared by both dialects
-
-_HEX = re.compile(rb"[0-9A-Fa-f]{1,8}")
-_DEC = re.compile(rb"[+-][0-9]{1,10}")
-_NAME = re.compile(rb"[A-Za-z][A-Za-z0-9_]{0,63}")
-_CMD_TYPES = frozenset({"sRN", "sRA", "sWN", "sWA", "sMN", "sAN", "sEN", "sEA", "sSN", "sFA"})
-
-
-class _Reader:
-    """Sequential reader of typed parameters (either dialect)."""
-
-    def u8(self) -> int: ...
-    def u16(self) -> int: ...
-    def u32(self) -> int: ...
-    def i32(self) -> int: ...
-    def f32(self) -> float: ...
-    def text(self, n: int) -> str: ...
-    def flexstring(self) -> str: ...
-    def samples(self, n: int, width: int) -> tuple[int, ...]: ...
-    def at_end(self) -> bool: ...
-
-
-class _BinReader(_Reader):
-    def __init__(self, data: bytes, pos: int = 0) -> None:
-        self.data = data
-        self.pos = pos
-
-    def _take(self, fmt: str, n: int) -> tuple:
-        if self.pos + n > len(self.data):
-            raise SopasError(f"telegram ends early at byte {self.pos} (need {n} more)")
-        out = struct.unpack_from(fmt, self.data, self.pos)
-        self.pos += n
-        return out
-
-    def u8(self) -> int:
-        return self._take(">B", 1)[0]
-
-    def u16(self) -> int:
-        return self._take(">H", 2)[0]
-
-    def u32(self) -> int:
-        return self._take(">I", 4)[0]
-
-    def i32(self) -> int:
-        return self._take(">i", 4)[0]
-
-    def f32(self) -> float:
-        return self._take(">f", 4)[0]
-
-    def text(self, n: int) -> str:
-        raw = self._take(f">{n}s", n)[0]
-        return raw.decode("latin-1")
-
-    def flexstring(self) -> str:
-        return self.text(self.u16())
-
-    def samples(self, n: int, width: int) -> tuple[int, ...]:
-        return self._take(f">{n}{'H' if width == 16 else 'B'}", n * width // 8)
-
-    def at_end(self) -> bool:
-        return self.pos == len(self.data)
-
-
-class _AsciiReader(_Reader):
-    def __init__(self, data: bytes, pos: int = 0) -> None:
-        self.data = data
-        self.pos = pos
-
-    def token(self) -> bytes:
-        if self.pos >= len(self.data):
-            raise SopasError("telegram ends early (missing token)")
-        end = self.data.find(b" ", self.pos)
-        if end < 0:
-            end = len(self.data)
-        tok = self.data[self.pos : end]
-        if not tok:
-            raise SopasError(f"empty token at byte {self.pos}")
-        self.pos = end + 1 if end < len(self.data) else end
-        return tok
-
-    def _uint(self, bits: int) -> int:
-        tok = self.token()
-        if _HEX.fullmatch(tok):
-            value = int(tok, 16)
-        elif _DEC.fullmatch(tok):
-            value = int(tok)
-        else:
-            raise SopasError(f"bad number token {tok[:20]!r}")
-        if not 0 <= value < (1 << bits):
-            raise SopasError(f"value {tok[:20]!r} does not fit {bits} bits")
-        return value
-
-    def u8(self) -> int:
-        return self._uint(8)
-
-    def u16(self) -> int:
-        return self._uint(16)
-
-    def u32(self) -> int:
-        return self._uint(32)
-
-    def i32(self) -> int:
-        tok = self.token()
-        if _HEX.fullmatch(tok):
-            value = int(tok, 16)
-            return value - (1 << 32) if value >= 1 << 31 else value
-        if _DEC.fullmatch(tok):
-            value = int(tok)
-            if -(1 << 31) <= value < (1 << 31):
-                return value
-        raise SopasError(f"bad int32 token {tok[:20]!r}")
-
-    def f32(self) -> float:
-        tok = self.token()
-        if not _HEX.fullmatch(tok):
-            raise SopasError(f"bad float token {tok[:20]!r}")
-        return struct.unpack(">f", struct.pack(">I", int(tok, 16)))[0]
-
-    def text(self, n: int) -> str:
-        tok = self.token()
-        if len(tok) != n:
-            raise SopasError(f"expected a {n}-character token, got {tok[:20]!r}")
-        return tok.decode("ascii")
-
-    def flexstring(self) -> str:
-        n = self._uint(16)
-        if n == 0:
-            return ""  # the length token's separator was the only space
-        if self.pos + n > len(self.data):
-            raise SopasError("string runs past the telegram end")
-        raw = self.data[self.pos : self.pos + n]
-        self.pos += n
-        if self.pos < len(self.data):
-            if self.data[self.pos : self.pos + 1] != b" ":
-                raise SopasError("string not followed by a space")
-            self.pos += 1
-        return raw.decode("ascii")
-
-    def samples(self, n: int, width: int) -> tuple[int, ...]:
-        if n * 2 > len(self.data) - self.pos + 1:
-            raise SopasError(f"{n} samples cannot fit in the remaining telegram")
-        read = self.u16 if width == 16 else self.u8
-        return tuple(read() for _ in range(n))
-
-    def at_end(self) -> bool:
-        return self.pos >= len(self.data)
-
-
-class _Writer:
-    def u8(self, v: int) -> None: ...
-    def u16(self, v: int) -> None: ...
-    def u32(self, v: int) -> None: ...
-    def i32(self, v: int) -> None: ...
-    def f32(self, v: float) -> None: ...
-    def text(self, s: str) -> None: ...
-    def flexstring(self, s: str) -> None: ...
-    def samples(self, values: tuple[int, ...], width: int) -> None: ...
-    def getvalue(self) -> bytes: ...
-
-
-def _check_range(v: int, lo: int, hi: int, what: str) -> int:
-    if not isinstance(v, (int, np.integer)) or not lo <= int(v) <= hi:
-        raise SopasError(f"{what}={v!r} is outside [{lo}, {hi}]")
-    return int(v)
-
-
-class _BinWriter(_Writer):
-    def __init__(self) -> None:
-        self.parts: list[bytes] = []
-
-    def u8(self, v: int) -> None:
-        self.parts.append(struct.pack(">B", _check_range(v, 0, 0xFF, "u8")))
-
-    def u16(self, v: int) -> None:
-        self.parts.append(struct.pack(">H", _check_range(v, 0, 0xFFFF, "u16")))
-
-    def u32(self, v: int) -> None:
-        self.parts.append(struct.pack(">I", _check_range(v, 0, 0xFFFFFFFF, "u32")))
-
-    def i32(self, v: int) -> None:
-        self.parts.append(struct.pack(">i", _check_range(v, -(1 << 31), (1 << 31) - 1, "i32")))
-
-    def f32(self, v: float) -> None:
-        self.parts.append(struct.pack(">f", v))
-
-    def text(self, s: str) -> None:
-        self.parts.append(s.encode("latin-1"))
-
-    def flexstring(self, s: str) -> None:
-        raw = s.encode("latin-1")
-        self.u16(len(raw))
-        self.parts.append(raw)
-
-    def samples(self, values: tuple[int, ...], width: int) -> None:
-        hi = 0xFFFF if width == 16 else 0xFF
-        arr = np.asarray(values, dtype=np.int64)
-        if arr.size and (arr.min() < 0 or arr.max() > hi):
-            raise SopasError(f"samples must be in [0, {hi}]")
-        self.parts.append(arr.astype(">u2" if width == 16 else "u1").tobytes())
-
-    def getvalue(self) -> bytes:
-        return b"".join(self.parts)
-
-
-class _AsciiWriter(_Writer):
-    def __init__(self) -> None:
-        self.tokens: list[str] = []
-
-    def u8(self, v: int) -> None:
-        self.tokens.append(f"{_check_range(v, 0, 0xFF, 'u8'):X}")
-
-    def u16(self, v: int) -> None:
-        self.tokens.append(f"{_check_range(v, 0, 0xFFFF, 'u16'):X}")
-
-    def u32(self, v: int) -> None:
-        self.tokens.append(f"{_check_range(v, 0, 0xFFFFFFFF, 'u32'):X}")
-
-    def i32(self, v: int) -> None:
-        v = _check_range(v, -(1 << 31), (1 << 31) - 1, "i32")
-        self.tokens.append(f"{v & 0xFFFFFFFF:X}")
-
-    def f32(self, v: float) -> None:
-        self.tokens.append(f"{struct.unpack('>I', struct.pack('>f', v))[0]:08X}")
-
-    def text(self, s: str) -> None:
-        if not s or " " in s or not _printable(s.encode("latin-1")):
-            raise SopasError(f"token {s!r} must be non-empty printable ASCII without spaces")
-        self.tokens.append(s)
-
-    def flexstring(self, s: str) -> None:
-        raw = s.encode("latin-1")
-        if not _printable(raw):
-            raise SopasError(f"string {s!r} must be printable ASCII")
-        self.tokens.append(f"{len(raw):X}")
-        if raw:
-            self.tokens.append(s)
-
-    def samples(self, values: tuple[int, ...], width: int) -> None:
-        hi = 0xFFFF if width == 16 else 0xFF
-        for v in values:
-            self.tokens.append(f"{_check_range(v, 0, hi, 'sample'):X}")
-
-    def getvalue(self) -> bytes:
-        return " ".join(self.tokens).encode("ascii")
-
-
-def _reader(data: bytes, dialect: Dialect, pos: int) -> _Reader:
-    return _BinReader(data, pos) if dialect == "B" else _AsciiReader(data, pos)
-
-
-def _writer(dialect: Dialect) -> _Writer:
-    return _BinWriter() if dialect == "B" else _AsciiWriter()
-
-
-# ---------------------------------------------------------------------------
 # commands
 
-ArgType = Literal["u8", "u16", "u32", "i32"]
+ArgType = Literal["u8", "u16", "u32", "i32", "flex"]
+"""Parameter types: unsigned/signed integers and FlexStrings (u16 length + text)."""
+
+FIELD_COUNT = 30
+"""Evaluation fields an LMS5xx has, ``field000`` … ``field029`` (§1.4a)."""
+
+_U8, _U16, _U32, _I32, _FLEX = "u8", "u16", "u32", "i32", "flex"
+
+_SCANDATACFG: tuple[ArgType, ...] = (_U8,) * 11 + (_U16,)
+"""``LMDscandatacfg``: output channel (2 × u8, echo bit mask first), remission on/off,
+remission resolution (0 = 8 bit), unit, encoder (2 × u8), position, device name,
+comment, time (flags, u8 each), output interval (every n-th scan, u16): the 13 bytes
+of sick_scan_xd's CoLa B request and 12 tokens of its CoLa A one (§1.4)."""
+
+_OUTPUT_RANGE: tuple[ArgType, ...] = (_U16, _U32, _I32, _I32)
+"""``LMPoutputRange``: number of ranges (1), step, start, stop [1/10000 deg]."""
+
+_SCANCFG: tuple[ArgType, ...] = (_U32, _U16, _U32, _I32, _I32)
+"""``LMPscancfg``: frequency [1/100 Hz], sectors (1), step, start, stop [1/10000 deg]."""
+
+_INPUTSTATE: tuple[ArgType, ...] = (_U16, _U32) + (_U8,) * 4 + (_U16, _U16) + (_U8,) * 5 + (_U32,)
+"""``LIDinputstate``: version, system counter, 4 input states, time flag (1), then
+year, month, day, hour, minute, second, µs (the captured LMS511 reply, 23 bytes)."""
+
+_VARIABLES: dict[str, tuple[ArgType, ...]] = {
+    "SCdevicestate": (_U8,),
+    "FirmwareVersion": (_FLEX,),
+    "DeviceIdent": (_FLEX, _FLEX),
+    "SerialNumber": (_FLEX,),
+    "LocationName": (_FLEX,),
+    "ODoprh": (_U32,),
+    "ODpwrc": (_U32,),
+    "EIHstCola": (_U8,),
+    "LMPoutputRange": _OUTPUT_RANGE,
+    "LMPscancfg": _SCANCFG,
+    "LMDscandatacfg": _SCANDATACFG,
+    "FREchoFilter": (_U8,),
+    "LIDinputstate": _INPUTSTATE,
+    **{f"field{i:03d}": (_U8,) for i in range(FIELD_COUNT)},
+}
+"""Variables: the ``sRA`` reply layout, also the ``sWN`` request layout of writable ones.
+A field that is not configured reads as one u8 0 (the captured LMS511's field010+)."""
+
+_EVENTS = ("LMDscandata", "LFErec", "LIDoutputstate", "LIDinputstate")
 
 COMMAND_ARGS: dict[tuple[str, str], tuple[ArgType, ...]] = {
-    ("sMN", "SetAccessMode"): ("u8", "u32"),
-    ("sAN", "SetAccessMode"): ("u8",),
+    ("sMN", "SetAccessMode"): (_U8, _U32),
+    ("sAN", "SetAccessMode"): (_U8,),
     ("sMN", "LMCstartmeas"): (),
-    ("sAN", "LMCstartmeas"): ("u8",),
+    ("sAN", "LMCstartmeas"): (_U8,),
     ("sMN", "LMCstopmeas"): (),
-    ("sAN", "LMCstopmeas"): ("u8",),
+    ("sAN", "LMCstopmeas"): (_U8,),
     ("sMN", "Run"): (),
-    ("sAN", "Run"): ("u8",),
-    ("sEN", "LMDscandata"): ("u8",),
-    ("sEA", "LMDscandata"): ("u8",),
+    ("sAN", "Run"): (_U8,),
+    ("sMN", "mEEwriteall"): (),
+    ("sAN", "mEEwriteall"): (_U8,),
+    ("sMN", "mLMPsetscancfg"): _SCANCFG,
+    ("sAN", "mLMPsetscancfg"): (_U8, *_SCANCFG),
     ("sRN", "LMDscandata"): (),
-    ("sWN", "EIHstCola"): ("u8",),
-    ("sWA", "EIHstCola"): (),
+    **{("sRN", name): () for name in _VARIABLES},
+    **{("sRA", name): layout for name, layout in _VARIABLES.items()},
+    **{("sWN", name): layout for name, layout in _VARIABLES.items()},
+    **{("sWA", name): () for name in _VARIABLES},
+    **{("sEN", name): (_U8,) for name in _EVENTS},
+    **{("sEA", name): (_U8,) for name in _EVENTS},
 }
-"""Argument widths of the commands this package speaks (§1.3–1.4)."""
+"""Parameter layouts of the requests and replies this package speaks (§1.3–1.4a)."""
 
 _A_PADDING: dict[tuple[str, str], tuple[int, ...]] = {("sMN", "SetAccessMode"): (2, 8)}
 """CoLa A zero-padding of arguments, as SICK's examples write them (``03 F4724744``)."""
 
 _REPLY_TYPES = frozenset({"sRA", "sWA", "sAN", "sEA", "sSN"})
+_NAME = re.compile(rb"[A-Za-z][A-Za-z0-9_]{0,63}")
+_CMD_TYPES = frozenset({"sRN", "sRA", "sWN", "sWA", "sMN", "sAN", "sEN", "sEA", "sSN", "sFA"})
 
 
 @dataclass(frozen=True)
 class Command:
     """A non-scan telegram: request, reply, event or ``sFA`` error.
 
-    ``sFA`` errors have ``name == ""`` and ``args == (code,)``. Telegrams whose
-    argument layout is not in :data:`COMMAND_ARGS` keep their raw parameter bytes.
+    ``sFA`` errors have ``name == ""`` and ``args == (code,)``. FlexString parameters
+    are ``str``. Telegrams whose layout is not in :data:`COMMAND_ARGS` keep their raw
+    parameter bytes.
     """
 
     cmd_type: str
     name: str
-    args: tuple[int, ...] = ()
+    args: tuple[int | str, ...] = ()
     raw: bytes = b""
 
     @property
@@ -575,7 +418,7 @@ class Command:
         """Readable meaning of an ``sFA`` code ("" for other telegrams)."""
         if not self.is_error or not self.args:
             return ""
-        return ERROR_CODES.get(self.args[0], f"error code {self.args[0]}")
+        return ERROR_CODES.get(self.args[0], f"error code {self.args[0]}")  # type: ignore[arg-type]
 
 
 def encode_command(cmd: Command, dialect: Dialect) -> bytes:
@@ -587,8 +430,8 @@ def encode_command(cmd: Command, dialect: Dialect) -> bytes:
     if cmd.cmd_type == "sFA":
         if len(cmd.args) != 1:
             raise SopasError("sFA needs exactly one error code")
-        w = _writer(dialect)
-        w.u16(cmd.args[0])
+        w = writer(dialect)
+        w.u16(cmd.args[0])  # type: ignore[arg-type]
         if dialect == "B":
             return encode_frame(b"sFA" + w.getvalue(), "B")
         return encode_frame(b"sFA " + w.getvalue(), "A")
@@ -599,14 +442,14 @@ def encode_command(cmd: Command, dialect: Dialect) -> bytes:
     if len(cmd.args) != len(types):
         raise SopasError(f"{cmd.cmd_type} {cmd.name} takes {len(types)} args, got {cmd.args}")
     head = f"{cmd.cmd_type} {cmd.name}".encode("ascii")
-    w = _writer(dialect)
+    w = writer(dialect)
     for t, v in zip(types, cmd.args, strict=True):
-        getattr(w, t)(v)
-    if dialect == "A" and key in _A_PADDING:
-        toks = [t.rjust(p, "0") for t, p in zip(w.tokens, _A_PADDING[key], strict=True)]  # type: ignore[attr-defined]
-        body = " ".join(toks).encode("ascii")
-    else:
-        body = w.getvalue()
+        if (t == _FLEX) != isinstance(v, str):
+            raise SopasError(f"{cmd.cmd_type} {cmd.name}: {v!r} is not a {t}")
+        getattr(w, "flexstring" if t == _FLEX else t)(v)
+    if key in _A_PADDING:
+        w.zero_pad(_A_PADDING[key])
+    body = w.getvalue()
     if types or (dialect == "B" and cmd.cmd_type in _REPLY_TYPES):
         return encode_frame(head + b" " + body, dialect)
     return encode_frame(head, dialect)
@@ -644,13 +487,13 @@ def decode_payload(payload: bytes, dialect: Dialect) -> Command | ScanTelegram:
     Raises:
         SopasError: on any malformed content, including data left over.
     """
-    if dialect == "A" and not _printable(payload):
+    if dialect == "A" and not printable(payload):
         raise SopasError("CoLa A telegram holds non-printable bytes")
     cmd_type, name, pos = _split_head(payload)
     if name == "LMDscandata" and cmd_type in ("sRA", "sSN") and pos < len(payload):
-        return _decode_scan(payload, dialect, cmd_type, pos)
+        return decode_scan(payload, dialect, cmd_type, pos)
     if cmd_type == "sFA":
-        r = _reader(payload, dialect, pos)
+        r = reader(payload, dialect, pos)
         code = r.u16()
         if not r.at_end():
             raise SopasError("data left over after the sFA code")
@@ -658,8 +501,8 @@ def decode_payload(payload: bytes, dialect: Dialect) -> Command | ScanTelegram:
     types = COMMAND_ARGS.get((cmd_type, name))
     if types is None:
         return Command(cmd_type, name, (), payload[pos:])
-    r = _reader(payload, dialect, pos)
-    args = tuple(getattr(r, t)() for t in types)
+    r = reader(payload, dialect, pos)
+    args = tuple(getattr(r, "flexstring" if t == _FLEX else t)() for t in types)
     if not r.at_end():
         raise SopasError(f"data left over after {cmd_type} {name}")
     return Command(cmd_type, name, args)
@@ -684,298 +527,3 @@ def decode_frame(frame: bytes) -> Command | ScanTelegram:
     if len(frame) >= 2 and frame[0] == STX and frame[-1] == ETX:
         return decode_payload(frame[1:-1], "A")
     raise SopasError(f"not a CoLa A or B frame: {frame[:8]!r}")
-
-
-# ---------------------------------------------------------------------------
-# scan data
-
-_CONTENT = re.compile(r"(DIST|RSSI)[1-5]")
-
-
-@dataclass(frozen=True)
-class Channel:
-    """One channel block of a scan telegram (§1.6)."""
-
-    content: str
-    """``DIST1``…``DIST5`` or ``RSSI1``…``RSSI5``."""
-    scale: float
-    """Scale factor (distance in mm = raw × scale)."""
-    offset: float
-    """Scale offset (0 on the LMS)."""
-    start_angle: int
-    """Start angle [1/10000 deg], scanner convention (90° = ahead)."""
-    step: int
-    """Angular step [1/10000 deg]."""
-    data: tuple[int, ...]
-    """Raw samples (u16 or u8)."""
-
-
-@dataclass(frozen=True)
-class ScanTelegram:
-    """A decoded ``LMDscandata`` telegram (§1.5); fields in telegram order."""
-
-    cmd_type: str = "sSN"
-    version: int = 1
-    device_number: int = 1
-    serial_number: int = 0
-    device_status: tuple[int, int] = (0, 0)
-    telegram_counter: int = 0
-    scan_counter: int = 0
-    time_since_startup_us: int = 0
-    time_of_transmission_us: int = 0
-    inputs: tuple[int, int] = (0, 0)
-    outputs: tuple[int, int] = (0, 0)
-    reserved: int = 0
-    scan_frequency: int = 2500
-    """Scan frequency [1/100 Hz]."""
-    measurement_frequency: int = 360
-    """Measurement frequency [100 Hz]."""
-    encoders: tuple[tuple[int, int], ...] = ()
-    """(position ticks u32, speed u16) per encoder."""
-    channels16: tuple[Channel, ...] = ()
-    channels8: tuple[Channel, ...] = ()
-    position: tuple[float, float, float, float, float, float, int] | None = None
-    name: str | None = None
-    comment: str | None = None
-    timestamp: tuple[int, int, int, int, int, int, int] | None = None
-    """(year, month, day, hour, minute, second, microsecond)."""
-    event: tuple[str, int, int, int] | None = None
-    """(``FDIN``, encoder position, event time µs, angle 1/10000°)."""
-
-    def channel(self, content: str) -> Channel | None:
-        """The channel with this content name, if present."""
-        for ch in (*self.channels16, *self.channels8):
-            if ch.content == content:
-                return ch
-        return None
-
-
-def encode_scan(tel: ScanTelegram, dialect: Dialect) -> bytes:
-    """Encode a scan telegram to a complete frame.
-
-    Raises:
-        SopasError: a value outside its field's range or an invalid channel.
-    """
-    if tel.cmd_type not in ("sRA", "sSN"):
-        raise SopasError(f"scan cmd_type must be sRA or sSN, got {tel.cmd_type!r}")
-    w = _writer(dialect)
-    w.u16(tel.version)
-    w.u16(tel.device_number)
-    w.u32(tel.serial_number)
-    w.u8(tel.device_status[0])
-    w.u8(tel.device_status[1])
-    w.u16(tel.telegram_counter)
-    w.u16(tel.scan_counter)
-    w.u32(tel.time_since_startup_us)
-    w.u32(tel.time_of_transmission_us)
-    for v in (*tel.inputs, *tel.outputs):
-        w.u8(v)
-    w.u16(tel.reserved)
-    w.u32(tel.scan_frequency)
-    w.u32(tel.measurement_frequency)
-    w.u16(len(tel.encoders))
-    for pos, speed in tel.encoders:
-        w.u32(pos)
-        w.u16(speed)
-    for width, chans in ((16, tel.channels16), (8, tel.channels8)):
-        w.u16(len(chans))
-        for ch in chans:
-            if not _CONTENT.fullmatch(ch.content):
-                raise SopasError(f"bad channel content {ch.content!r}")
-            w.text(ch.content)
-            w.f32(ch.scale)
-            w.f32(ch.offset)
-            w.i32(ch.start_angle)
-            w.u16(ch.step)
-            w.u16(len(ch.data))
-            w.samples(ch.data, width)
-    w.u16(0 if tel.position is None else 1)
-    if tel.position is not None:
-        for v in tel.position[:6]:
-            w.f32(v)
-        w.u8(tel.position[6])
-    for s in (tel.name, tel.comment):
-        w.u16(0 if s is None else 1)
-        if s is not None:
-            w.flexstring(s)
-    w.u16(0 if tel.timestamp is None else 1)
-    if tel.timestamp is not None:
-        year, *rest, usec = tel.timestamp
-        w.u16(year)
-        for v in rest:
-            w.u8(v)
-        w.u32(usec)
-    w.u16(0 if tel.event is None else 1)
-    if tel.event is not None:
-        fdin, pos, t_us, angle = tel.event
-        if len(fdin) != 4:
-            raise SopasError(f"event tag must have 4 characters, got {fdin!r}")
-        w.text(fdin)
-        w.u32(pos)
-        w.u32(t_us)
-        w.i32(angle)
-    head = f"{tel.cmd_type} LMDscandata ".encode("ascii")
-    return encode_frame(head + w.getvalue(), dialect)
-
-
-def _flag(r: _Reader) -> bool:
-    v = r.u16()
-    if v > 1:
-        raise SopasError(f"flag must be 0 or 1, got {v}")
-    return v == 1
-
-
-def _decode_scan(payload: bytes, dialect: Dialect, cmd_type: str, pos: int) -> ScanTelegram:
-    r = _reader(payload, dialect, pos)
-    version, device, serial = r.u16(), r.u16(), r.u32()
-    status = (r.u8(), r.u8())
-    counter, scan_counter = r.u16(), r.u16()
-    t_scan, t_tx = r.u32(), r.u32()
-    inputs = (r.u8(), r.u8())
-    outputs = (r.u8(), r.u8())
-    reserved = r.u16()
-    scan_freq, meas_freq = r.u32(), r.u32()
-    n_enc = r.u16()
-    if n_enc > 16:
-        raise SopasError(f"implausible encoder count {n_enc}")
-    encoders = tuple((r.u32(), r.u16()) for _ in range(n_enc))
-    blocks: list[tuple[Channel, ...]] = []
-    for width in (16, 8):
-        n_ch = r.u16()
-        if n_ch > MAX_CHANNELS:
-            raise SopasError(f"implausible channel count {n_ch}")
-        chans = []
-        for _ in range(n_ch):
-            content = r.text(5)
-            if not _CONTENT.fullmatch(content):
-                raise SopasError(f"bad channel content {content!r}")
-            scale, offset = r.f32(), r.f32()
-            start, step, n = r.i32(), r.u16(), r.u16()
-            if n > MAX_SAMPLES:
-                raise SopasError(f"implausible sample count {n}")
-            chans.append(Channel(content, scale, offset, start, step, r.samples(n, width)))
-        blocks.append(tuple(chans))
-    position = None
-    if _flag(r):
-        position = (r.f32(), r.f32(), r.f32(), r.f32(), r.f32(), r.f32(), r.u8())
-    name = r.flexstring() if _flag(r) else None
-    comment = r.flexstring() if _flag(r) else None
-    timestamp = None
-    if _flag(r):
-        timestamp = (r.u16(), r.u8(), r.u8(), r.u8(), r.u8(), r.u8(), r.u32())
-    event = None
-    if _flag(r):
-        event = (r.text(4), r.u32(), r.u32(), r.i32())
-    if not r.at_end():
-        raise SopasError("data left over after the scan telegram")
-    return ScanTelegram(
-        cmd_type,
-        version,
-        device,
-        serial,
-        status,
-        counter,
-        scan_counter,
-        t_scan,
-        t_tx,
-        inputs,
-        outputs,
-        reserved,
-        scan_freq,
-        meas_freq,
-        encoders,
-        blocks[0],
-        blocks[1],
-        position,
-        name,
-        comment,
-        timestamp,
-        event,
-    )
-
-
-def to_laser_scan(
-    tel: ScanTelegram,
-    stamp: Stamp,
-    range_min: float = 0.0,
-    range_max: float = math.inf,
-    echo: int = 1,
-) -> LaserScan:
-    """Convert a scan telegram to a ROS-style LaserScan (§1.6, §1.7, §5.3).
-
-    Distance = raw · scale / 1000 + offset [m], raw 0 → ``+inf`` (no echo). Angles
-    are shifted by −π/2 so that 0 rad points forward (scanner mounted upright).
-
-    Raises:
-        SopasError: no ``DIST<echo>`` channel, inconsistent channels, or a bad scale.
-    """
-    dist = tel.channel(f"DIST{echo}")
-    if dist is None:
-        raise SopasError(f"scan has no DIST{echo} channel")
-    if not (math.isfinite(dist.scale) and dist.scale > 0 and math.isfinite(dist.offset)):
-        raise SopasError(f"bad scale factor {dist.scale!r} / offset {dist.offset!r}")
-    if dist.step <= 0:
-        raise SopasError(f"angular step must be > 0, got {dist.step}")
-    raw = np.asarray(dist.data, dtype=np.float64)
-    ranges = raw * (dist.scale / 1000.0) + dist.offset
-    ranges[raw == 0] = np.inf
-    rssi = tel.channel(f"RSSI{echo}")
-    intensities = np.zeros(0, np.float32)
-    if rssi is not None:
-        if (rssi.start_angle, rssi.step, len(rssi.data)) != (
-            dist.start_angle,
-            dist.step,
-            len(dist.data),
-        ):
-            raise SopasError("RSSI and DIST channels disagree on start, step or count")
-        intensities = np.asarray(rssi.data, dtype=np.float32)
-    meas = tel.measurement_frequency
-    if meas > 10000:  # firmware quirk handled by sick_scan_xd (§1.5)
-        meas = meas / 100.0
-    ranges32 = ranges.astype(np.float32)
-    ranges32.setflags(write=False)
-    intensities.setflags(write=False)
-    return LaserScan(
-        stamp=stamp,
-        angle_min=math.radians(dist.start_angle / 10000.0) - math.pi / 2,
-        angle_increment=math.radians(dist.step / 10000.0),
-        time_increment=1.0 / (meas * 100.0) if meas else 0.0,
-        scan_time=100.0 / tel.scan_frequency if tel.scan_frequency else 0.0,
-        range_min=range_min,
-        range_max=range_max,
-        ranges=ranges32,
-        intensities=intensities,
-        degraded=tel.device_status != (0, 0),
-        telegram_counter=tel.telegram_counter,
-        scan_counter=tel.scan_counter,
-    )
-
-
-@dataclass(frozen=True)
-class ScanGeometry:
-    """Angular layout of the scans an emulator sends, in scanner units (§1.6)."""
-
-    start_angle: int = 0
-    """Start angle [1/10000 deg], scanner convention (0 = right, 90° ahead)."""
-    step: int = 10000
-    """Angular step [1/10000 deg]."""
-    n: int = 181
-    """Number of samples."""
-    scale: float = 1.0
-    """DIST scale factor (2.0 lets a u16 reach 131 m)."""
-
-    @classmethod
-    def from_ros(cls, angle_min: float, angle_increment: float, n: int, max_range: float):
-        """Scanner layout for ROS-convention angles, rounded to 1/10000°.
-
-        Raises:
-            ValueError: if the angles are not representable within 1e-4°.
-        """
-        start = (math.degrees(angle_min) + 90.0) * 10000.0
-        step = math.degrees(angle_increment) * 10000.0
-        if abs(start - round(start)) > 1e-3 or abs(step - round(step)) > 1e-3 or step < 1:
-            raise ValueError(
-                f"angles not representable in 1/10000°: start {start!r}, step {step!r}"
-            )
-        scale = 1.0 if max_range <= 65.0 else math.ceil(max_range / 65.0)
-        return cls(round(start), round(step), n, float(scale))

@@ -2,12 +2,14 @@
 
 import math
 import struct
+import time
 
 import numpy as np
 import pytest
 from hw_fixtures import COLA_A_SCAN, COLA_B_COMMANDS, COLA_B_SCAN
+from lms5xx_sequence import CAPTURED_CHECKSUMS, CAPTURED_REPLIES
 
-from hw.protocols import sopas
+from hw.protocols import sopas, sopas_codec
 from hw.protocols.sopas import (
     Channel,
     Command,
@@ -142,7 +144,7 @@ def test_error_reply_has_no_space_in_cola_b():
 
 
 def test_signed_start_angle_and_decimal_tokens():
-    r = sopas._AsciiReader(b"FFFF3CB0 +2500 -50000 7FFFFFFF")
+    r = sopas_codec.reader(b"FFFF3CB0 +2500 -50000 7FFFFFFF", "A")
     assert [r.i32(), r.i32(), r.i32(), r.i32()] == [-50000, 2500, -50000, 2**31 - 1]
 
 
@@ -229,3 +231,117 @@ def test_inconsistent_rssi_channel_is_rejected():
     )
     with pytest.raises(SopasError, match="disagree"):
         to_laser_scan(tel, Stamp(0, 0))
+
+
+def _full_scan(dialect_seed: int = 0) -> ScanTelegram:
+    """A full-resolution LMS5xx scan: 1 141 beams, two echoes, 8-bit remission of each."""
+    rng = np.random.default_rng(dialect_seed)
+    n, step = 1141, 1667
+
+    def chan(name, lo, hi):
+        return Channel(name, 1.0, 0.0, -50000, step, tuple(rng.integers(lo, hi, n).tolist()))
+
+    return ScanTelegram(
+        channels16=(chan("DIST1", 4096, 65536), chan("DIST2", 4096, 65536)),
+        channels8=(chan("RSSI1", 16, 256), chan("RSSI2", 16, 256)),
+    )
+
+
+def test_cola_a_decoding_is_linear_in_the_number_of_reads():
+    tel = _full_scan()
+    frame = encode_scan(tel, "A")
+    assert len(frame) > 16000
+    times = []
+    for _ in range(3):
+        s = SopasStream("A")
+        t0 = time.process_time()
+        out = [m for i in range(len(frame)) for m in s.feed(frame[i : i + 1])]
+        times.append(time.process_time() - t0)
+        assert out == [tel]
+        assert (s.stats.frames, s.stats.garbage_bytes, s.stats.bytes_in) == (1, 0, len(frame))
+    # One byte per read: the frame in progress is never searched twice. Quadratic
+    # rescanning took 17 s here; the budget is about one 25 Hz scan period.
+    assert min(times) < 0.050, times
+
+
+def test_cola_a_one_byte_reads_keep_every_framing_rule():
+    # The incremental search must still restart on a second STX and bound the length.
+    s = SopasStream("A")
+    data = b"\x02sRA LMDsc" + COLA_A_SCAN + b"\x02" + b"A" * (sopas.MAX_COLA_A_LENGTH + 5)
+    data += COLA_A_SCAN
+    out = [m for i in range(len(data)) for m in s.feed(data[i : i + 1])]
+    assert out == [_worked(), _worked()]
+    assert s.stats.oversize == 1
+    assert s.stats.garbage_bytes == len(b"\x02sRA LMDsc") + sopas.MAX_COLA_A_LENGTH + 6
+
+
+def test_fast_and_token_by_token_sample_readers_agree():
+    for data, width in (
+        (b"0 FFFF 1 00A 7 +12 3", 16),
+        (b"1 2 FF 0 3", 8),
+        (b"1 2 1FF 0 3", 8),  # too big for 8 bit: the slow path reports it
+    ):
+        fast = sopas_codec.reader(data, "A")
+        try:
+            got = fast.samples(5, width), fast.pos
+        except SopasError as exc:
+            got = type(exc)
+        slow = sopas_codec.reader(data, "A")
+        read = slow.u16 if width == 16 else slow.u8
+        try:
+            want = tuple(read() for _ in range(5)), slow.pos
+        except SopasError as exc:
+            want = type(exc)
+        assert got == want
+
+
+@pytest.mark.parametrize("dialect", ["A", "B"])
+def test_device_reply_layouts_round_trip(dialect):
+    replies = [
+        Command("sRA", "SCdevicestate", (1,)),
+        Command("sRA", "FirmwareVersion", ("V1.80    ",)),
+        Command("sRA", "DeviceIdent", ("LMS511-10100 PRO", "V1.80")),
+        Command("sRA", "LocationName", ("SN 18110550",)),
+        Command("sRA", "ODoprh", (0x4AB,)),
+        Command("sRA", "LMPoutputRange", (1, 1667, -50000, 1850000)),
+        Command("sRA", "LMDscandatacfg", (1, 0, 1, 0, 0, 0, 0, 0, 0, 0, 1, 1)),
+        Command("sRA", "field010", (0,)),
+        Command("sEA", "LIDinputstate", (1,)),
+        Command("sAN", "mLMPsetscancfg", (0, 2500, 1, 1667, -50000, 1850000)),
+    ]
+    for cmd in replies:
+        assert decode_frame(encode_command(cmd, dialect)) == cmd
+
+
+def test_captured_lms511_replies_decode_and_re_encode_byte_for_byte():
+    for name, frame in CAPTURED_REPLIES.items():
+        assert name not in CAPTURED_CHECKSUMS or frame[-1] == CAPTURED_CHECKSUMS[name]
+        msg = decode_frame(frame)
+        assert isinstance(msg, Command) and msg.name == name and msg.cmd_type in ("sRA", "sAN")
+        assert encode_command(msg, "B") == frame
+    assert decode_frame(CAPTURED_REPLIES["FirmwareVersion"]).args == ("V1.80    ",)
+    assert decode_frame(CAPTURED_REPLIES["LMPoutputRange"]).args == (1, 1667, -50000, 1850000)
+    assert decode_frame(CAPTURED_REPLIES["LIDinputstate"]).args[:2] == (0, 0x0029742D)
+
+
+def test_lms5xx_modes():
+    modes = {(m.hz, m.resolution): m.n for m in sopas.LMS5XX_MODES}
+    assert sopas.DEFAULT_MODE == sopas.lms5xx_mode(25, 0.1667)
+    assert modes[(25.0, 1667)] == 1141 and modes[(35.0, 2500)] == 761
+    assert modes[(50.0, 3333)] == 571 and modes[(75.0, 5000)] == 381
+    assert modes[(100.0, 6667)] == 286 and modes[(100.0, 10000)] == 191
+    assert (25.0, 1667) in modes and (35.0, 1667) not in modes and (100.0, 5000) not in modes
+    assert {hz for hz, _ in modes} == {25.0, 35.0, 50.0, 75.0, 100.0}
+    m = sopas.DEFAULT_MODE
+    assert m.measurement_frequency == 540  # what the captured LMS511 writes at 25 Hz / 0.1667°
+    assert m.beam_angle(m.n - 1) == 1850000
+    assert m.geometry(0, m.n - 1) == sopas.ScanGeometry(-50000, 1667, 1141, 1.0)
+    assert m.window(-50000, 1850000) == (0, 1140)
+    assert m.window(-49000, 0) == (1, 30)  # snapped inward to whole beams
+    assert m.geometry(1, 30).start_angle == -48333
+    with pytest.raises(ValueError, match="not an LMS5xx scan mode"):
+        sopas.lms5xx_mode(20, 1.0)
+    with pytest.raises(ValueError, match="must lie in"):
+        m.window(-60000, 0)
+    with pytest.raises(ValueError, match="no beam"):
+        m.window(100, 200)
