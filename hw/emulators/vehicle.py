@@ -35,9 +35,10 @@ from hw.drivers.lms5xx import Lms5xxDriver
 from hw.drivers.nmea_gnss import NmeaGnssDriver
 from hw.emulators.fake_daq import FakeDaq
 from hw.emulators.gx3_45_pty import Gx345Pty, InsValues
-from hw.emulators.lms5xx_server import Lms5xxServer, geometry_for
+from hw.emulators.lms5xx_server import Lms5xxServer, device_lidar
 from hw.emulators.nmea_pty import NmeaPty
 from hw.emulators.plant import SimPlant
+from hw.protocols.sopas import DEFAULT_MODE, lms5xx_mode
 from hw.safety import SafetyState
 
 
@@ -46,7 +47,7 @@ class EmulationConfig:
     """Rates and wire settings of the emulated devices."""
 
     scan_hz: float | None = None
-    """Scanner rate [Hz]; ``None`` = the env's decision rate (one scan per decision, as the env)."""
+    """Scanner rate [Hz]: an LMS5xx scan frequency (25, 35, 50, 75, 100); ``None`` = 25 Hz."""
     nmea_hz: float | None = None
     """NMEA rate [Hz]; ``None`` = the decision rate (the env's GNSS: a fresh fix per decision)."""
     ahrs_hz: int = 100
@@ -64,6 +65,13 @@ class EmulationConfig:
     """Lock-step: longest wait for the drivers to publish what was emitted [wall s]."""
     connect_timeout: float = 10.0
     """Longest wait for every driver to connect at start-up [wall s]."""
+    scan_resolution: float = 0.1667
+    """Angular resolution of the scanner's mode [deg] (0.1667, 0.25, 0.3333, 0.5, 0.6667 or
+    1; with ``scan_hz`` an LMS5xx mode, see ``hw.protocols.sopas.LMS5XX_MODES``). The
+    simulator ray-casts every beam of the mode over the 190° aperture."""
+    dist_scale: float | None = None
+    """DIST scale factor of the emulated scanner; ``None`` = 1.0 while the env's
+    ``max_range`` fits 65.535 m, else dialect-aware (``hw.emulators.lms5xx_server``)."""
 
     def __post_init__(self) -> None:
         for name in ("scan_hz", "nmea_hz"):
@@ -101,9 +109,10 @@ class EmulatedVehicle:
         self.clock = clock
         self.layout = layout
         self.plant = SimPlant(env, layout, rng)
-        self.scan_hz = emu.scan_hz or env.decision_hz
         self.nmea_hz = emu.nmea_hz or env.decision_hz
-        self.server = Lms5xxServer(geometry_for(env.lidar), scan_hz=self.scan_hz)
+        mode = lms5xx_mode(emu.scan_hz or DEFAULT_MODE.hz, emu.scan_resolution)
+        self.server = Lms5xxServer(mode, max_range=env.lidar.max_range, dist_scale=emu.dist_scale)
+        self._cast = (mode, device_lidar(mode, env.lidar))
         self.gx_pty = Gx345Pty(rates={"ahrs": emu.ahrs_hz, "nav": emu.ahrs_hz, "gps": emu.gps_hz})
         self.nmea_pty = NmeaPty(rate_hz=self.nmea_hz, geoid_sep=emu.geoid_sep)
         self.config = replace(
@@ -181,6 +190,18 @@ class EmulatedVehicle:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    @property
+    def scan_hz(self) -> float:
+        """The scanner's current scan frequency [Hz] (a client may change its mode)."""
+        return self.server.mode.hz
+
+    def _device_lidar(self):
+        """The simulator lidar casting every beam of the scanner's current mode."""
+        mode = self.server.mode
+        if self._cast[0] != mode:
+            self._cast = (mode, device_lidar(mode, self.config.env.lidar))
+        return self._cast[1]
+
     # ------------------------------------------------------------------ emission
     def _expect_more(self, slot: LatestSlot, n: int) -> None:
         # The baseline of every slot is taken in __init__, before anything is emitted: a
@@ -196,9 +217,9 @@ class EmulatedVehicle:
         if t + 1e-9 >= self._next_scan:
             period = 1.0 / self.scan_hz
             self._next_scan = (math.floor(t / period + 1e-6) + 1) * period
-            ranges = p.scan().astype(np.float64)
+            ranges = p.scan(self._device_lidar()).astype(np.float64)
             ranges[ranges >= self.config.env.lidar.max_range] = np.inf
-            corrupt = self.server._corrupt > 0
+            corrupt = self.server.corrupt_pending
             sent = self.server.emit(ranges, t)
             self.emitted["scan"] += 1
             if sent and not corrupt:

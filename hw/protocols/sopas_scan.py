@@ -14,6 +14,7 @@ Every decoder raises only :class:`hw.protocols.sopas_codec.SopasError`.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -390,7 +391,7 @@ class ScanMode:
         """The true angular step [1/10000 deg]."""
         return EXACT_STEP.get(self.resolution, Fraction(self.resolution))
 
-    @property
+    @functools.cached_property
     def n(self) -> int:
         """Number of beams from :attr:`start` to :attr:`stop`."""
         return int((self.stop - self.start) / self.exact_step) + 1
@@ -400,7 +401,7 @@ class ScanMode:
         """Scan frequency [Hz]."""
         return self.frequency / 100.0
 
-    @property
+    @functools.cached_property
     def measurement_frequency(self) -> int:
         """The telegram's measurement frequency [100 Hz]: scans/s × beams per turn."""
         return round(Fraction(self.frequency, 100) * 3600000 / self.exact_step / 100)
@@ -426,6 +427,7 @@ class ScanMode:
             raise ValueError(f"output range {start} … {stop} holds no beam")
         return i0, i1
 
+    @functools.lru_cache(maxsize=64)  # noqa: B019 - modes are few, immutable and module-lived
     def geometry(self, i0: int, i1: int, scale: float = 1.0) -> ScanGeometry:
         """The telegram layout of beams ``i0`` … ``i1``."""
         return ScanGeometry(round(self.beam_angle(i0)), self.resolution, i1 - i0 + 1, scale)
