@@ -22,6 +22,37 @@ class LinkError(Exception):
     """The device link failed (closed, silent, refused, bad handshake): reconnect."""
 
 
+class Backoff:
+    """Reconnect delays growing geometrically (×2) from ``initial`` to ``maximum`` [s].
+
+    :meth:`next` hands out the delay to wait before the next attempt. A link earns a
+    :meth:`reset` only by staying up long enough (the caller decides; the scanner
+    driver asks for ``maximum`` seconds), so a device that fails every connection
+    right after it is made, e.g. one refusing each handshake with ``sFA``, is retried
+    ever more slowly up to ``maximum`` and never in a tight loop.
+
+    Raises:
+        ValueError: unless ``0 < initial <= maximum`` (finite).
+    """
+
+    def __init__(self, initial: float, maximum: float) -> None:
+        if not (0 < initial <= maximum < float("inf")):
+            raise ValueError(f"backoff needs 0 < initial={initial!r} <= maximum={maximum!r}")
+        self.initial = initial
+        self.maximum = maximum
+        self._delay = initial
+
+    def next(self) -> float:
+        """The delay before the next attempt [s]; the one after doubles (capped)."""
+        delay = self._delay
+        self._delay = min(2.0 * delay, self.maximum)
+        return delay
+
+    def reset(self) -> None:
+        """Start again from ``initial`` (after a link that proved healthy)."""
+        self._delay = self.initial
+
+
 class LatestSlot(Generic[T]):
     """Thread-safe holder of the newest sample, with a publish counter to wait on."""
 

@@ -5,14 +5,19 @@ sequence (``SetAccessMode`` → ``LMCstartmeas`` → ``Run`` when ``login`` is s
 then ``sEN LMDscandata 1``), and publishes every decoded scan as a
 :class:`hw.types.LaserScan` in :attr:`Lms5xxDriver.scans`. A closed socket, a
 socket silent for ``recv_timeout``, an ``sFA`` during start-up or any ``OSError``
-drops the link; it reconnects with exponential backoff (``backoff_initial`` →
-``backoff_max``) and subscribes again (the subscription does not survive a
-reconnect). Telegram-counter gaps count as lost telegrams. Every received chunk
-goes to the raw sink before decoding.
+drops the link; it reconnects after an exponential backoff (``backoff_initial`` →
+``backoff_max``, :class:`hw.drivers.base.Backoff`) and subscribes again (the
+subscription does not survive a reconnect). The backoff starts over only after a
+link stayed up for ``backoff_max`` seconds, so a scanner that refuses every
+handshake or drops every client at once is retried ever more slowly, never in a
+tight loop; each drop is logged (``hw.drivers.lms5xx``, warning) with its reason and
+the delay. Telegram-counter gaps count as lost telegrams. Every received chunk goes
+to the raw sink before decoding.
 """
 
 from __future__ import annotations
 
+import logging
 import socket
 import threading
 import time
@@ -20,10 +25,12 @@ from dataclasses import dataclass
 
 from hw.clock import Clock, TickUnwrapper
 from hw.config import ScannerLink
-from hw.drivers.base import LatestSlot, LinkError, RawSink, ReaderThread
+from hw.drivers.base import Backoff, LatestSlot, LinkError, RawSink, ReaderThread
 from hw.protocols import sopas
 from hw.protocols.sopas import Command, ScanTelegram, SopasError, SopasStream
 from hw.types import LaserScan, Stamp
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -36,6 +43,8 @@ class ScannerStats:
     lost_telegrams: int = 0
     bad_scans: int = 0
     last_error: str = ""
+    reconnect_delay: float = 0.0
+    """The delay waited before the latest reconnect attempt [s]."""
 
 
 class Lms5xxDriver:
@@ -83,16 +92,16 @@ class Lms5xxDriver:
 
     # ------------------------------------------------------------------ thread
     def _run(self, stop: threading.Event) -> None:
-        backoff = self.link.backoff_initial
+        link = self.link
+        backoff = Backoff(link.backoff_initial, link.backoff_max)
         while not stop.is_set():
+            up_since = None
             try:
                 sock = socket.create_connection(
-                    (self.link.host, self.link.port), timeout=self.link.connect_timeout
+                    (link.host, link.port), timeout=link.connect_timeout
                 )
             except OSError as exc:
-                self.stats.last_error = f"connect: {exc}"
-                stop.wait(backoff)
-                backoff = min(2 * backoff, self.link.backoff_max)
+                self._wait(stop, backoff.next(), f"connect: {exc}")
                 continue
             self._sock = sock
             self.stats.connects += 1
@@ -103,8 +112,8 @@ class Lms5xxDriver:
                 self._last_counter = None
                 self._handshake(sock, stop)
                 self.connected.set()
-                backoff = self.link.backoff_initial
-                sock.settimeout(self.link.recv_timeout)
+                up_since = time.monotonic()
+                sock.settimeout(link.recv_timeout)
                 while not stop.is_set():
                     self._receive(sock)
             except (OSError, LinkError) as exc:
@@ -117,9 +126,23 @@ class Lms5xxDriver:
                     sock.close()
                 except OSError:
                     pass
+            if up_since is not None and time.monotonic() - up_since >= link.backoff_max:
+                backoff.reset()  # the link proved healthy: reconnect quickly
             if not stop.is_set():
-                stop.wait(backoff)
-                backoff = min(2 * backoff, self.link.backoff_max)
+                self._wait(stop, backoff.next(), self.stats.last_error)
+
+    def _wait(self, stop: threading.Event, delay: float, reason: str) -> None:
+        """Record and log why the link dropped, then wait ``delay`` before reconnecting."""
+        self.stats.last_error = reason
+        self.stats.reconnect_delay = delay
+        log.warning(
+            "lms5xx %s:%d: %s; reconnecting in %.2f s",
+            self.link.host,
+            self.link.port,
+            reason,
+            delay,
+        )
+        stop.wait(delay)
 
     def _receive(self, sock: socket.socket) -> None:
         try:
