@@ -144,6 +144,8 @@ class _Client:
     subscribed: bool = False
     events: set[str] = field(default_factory=set)
     authorized: bool = False
+    sent: int = 0
+    """Scan telegrams sent to this client."""
     alive: bool = True
     lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -247,6 +249,12 @@ class Lms5xxServer:
         """The telegram of the last emitted scan, as a CoLa B client gets it."""
         last = self._last
         return None if last is None else self.telegram(last[0], last[1])
+
+    @property
+    def sent_per_client(self) -> list[int]:
+        """Scan telegrams sent to each connected client, in the order they connected."""
+        with self._lock:
+            return [c.sent for c in self._clients if c.alive]
 
     @property
     def corrupt_pending(self) -> bool:
@@ -401,6 +409,7 @@ class Lms5xxServer:
                 frame = bytes(b)
             if c.send(frame):
                 sent += 1
+                c.sent += 1
                 self.telegrams_sent += 1
         return sent
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from carnav_env.config import LidarConfig
 from carnav_env.scenarios import Layout
 from hw.adapter import RealTimeAdapter, SensorHub, TickRecord
 from hw.clock import Clock
@@ -195,7 +196,7 @@ class EmulatedVehicle:
         """The scanner's current scan frequency [Hz] (a client may change its mode)."""
         return self.server.mode.hz
 
-    def _device_lidar(self):
+    def scan_lidar(self) -> LidarConfig:
         """The simulator lidar casting every beam of the scanner's current mode."""
         mode = self.server.mode
         if self._cast[0] != mode:
@@ -217,7 +218,7 @@ class EmulatedVehicle:
         if t + 1e-9 >= self._next_scan:
             period = 1.0 / self.scan_hz
             self._next_scan = (math.floor(t / period + 1e-6) + 1) * period
-            ranges = p.scan(self._device_lidar()).astype(np.float64)
+            ranges = p.scan(self.scan_lidar()).astype(np.float64)
             ranges[ranges >= self.config.env.lidar.max_range] = np.inf
             corrupt = self.server.corrupt_pending
             sent = self.server.emit(ranges, t)
