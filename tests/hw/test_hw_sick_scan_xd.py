@@ -119,8 +119,8 @@ def test_sick_generic_caller_initialises_and_is_streamed_at_the_scan_rate(tmp_pa
             finally:
                 proc.send_signal(signal.SIGINT)
                 try:
-                    proc.wait(15)
-                except subprocess.TimeoutExpired:
+                    proc.wait(5)
+                except subprocess.TimeoutExpired:  # 3.9.0 may hang after "exit" on SIGINT
                     proc.kill()
                     proc.wait(5)
         text = log.read_text()
