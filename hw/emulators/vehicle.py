@@ -27,7 +27,7 @@ import numpy as np
 
 from carnav_env.config import LidarConfig
 from carnav_env.scenarios import Layout
-from carnav_env.validate import check, finite, integer, positive
+from carnav_env.validate import check, finite, integer, invalid, positive
 from hw.adapter import RealTimeAdapter, SensorHub, TickRecord
 from hw.clock import Clock
 from hw.config import HwConfig
@@ -91,6 +91,12 @@ class EmulationConfig:
             sync_timeout=self.sync_timeout,
             connect_timeout=self.connect_timeout,
         )
+        try:
+            lms5xx_mode(self.scan_hz or DEFAULT_MODE.hz, self.scan_resolution)
+        except ValueError as e:
+            raise invalid(o, "scan_resolution", self.scan_resolution, str(e)) from None
+        if self.dist_scale is not None:
+            positive(o, dist_scale=self.dist_scale)
 
 
 class EmulatedVehicle:

@@ -242,6 +242,8 @@ def test_steering_that_does_not_follow_its_command_latches_a_fault():
         ("dialect", "C"),
         ("geoid_sep", float("inf")),
         ("sync_timeout", -1.0),
+        ("scan_resolution", 0.3),
+        ("dist_scale", 0.0),
     ],
 )
 def test_emulation_config_names_the_bad_setting(field, value):
