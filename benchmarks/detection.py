@@ -33,14 +33,17 @@ import argparse
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from benchmarks.options import add_dataclass_arguments, options_from_args
 from carnav_env.config import CarNavConfig, GnssConfig, GridConfig, ImuConfig, LidarConfig
 from carnav_env.perception import GridSpec, PerceptionPipeline
 from carnav_env.scenarios import Layout, make_scenario
 from carnav_env.sensors import beam_angles, gnss_fix, imu_attitude, lidar_scan, scanner_origin
+from carnav_env.validate import integer
 
 PAPER_GRID = GridSpec(x_min=0.0, y_min=0.0, cell=1.0, nx=100, ny=100)
 """Global grid of the §5.2 simulation: 100 × 100 cells of 1 m, origin at (0, 0)."""
@@ -293,28 +296,35 @@ def plot_experiment(run: DetectionRun, path: Path) -> None:
     plt.close(fig)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``detection`` subcommand."""
-    p = sub.add_parser(
-        "detection", help="reproduce the paper's obstacle-detection figures (Figs. 6-7, 10)"
-    )
-    p.add_argument(
-        "--which",
-        choices=("paper", "experiment", "both"),
-        default="both",
-        help="which run: paper (Figs. 6-7), experiment (Fig. 10) or both (default)",
-    )
-    p.add_argument("--out-dir", default="docs", help="folder for the PNGs (default: docs)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise and spurious returns")
-    p.add_argument("--noise", action="store_true", help="add range, GNSS and attitude noise")
-    p.add_argument(
-        "--spurious", type=int, default=0, help="spurious returns injected per scan (paper run)"
-    )
-    p.set_defaults(func=run)
+@dataclass(frozen=True)
+class DetectionOptions:
+    """Options of ``carnav detection``."""
+
+    which: Literal["paper", "experiment", "both"] = "both"
+    """Which run: paper (Figs. 6-7), experiment (Fig. 10) or both."""
+    out_dir: str = "docs"
+    """Folder for the PNGs."""
+    seed: int = 0
+    """Seed of the noise and spurious returns."""
+    noise: bool = False
+    """Add range, GNSS and attitude noise."""
+    spurious: int = 0
+    """Spurious returns injected per scan (paper run)."""
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        integer(o, "seed", self.seed, 0)
+        integer(o, "spurious", self.spurious, 0)
 
 
-def run(args: argparse.Namespace) -> int:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``detection`` options."""
+    add_dataclass_arguments(parser, DetectionOptions)
+
+
+def run(cli_args: argparse.Namespace) -> int:
     """Run the requested detection reproductions, print a summary, save PNGs."""
+    args: DetectionOptions = options_from_args(DetectionOptions, cli_args)
     out = Path(args.out_dir)
     rng = np.random.default_rng(args.seed)
     if args.which in ("paper", "both"):

@@ -25,9 +25,9 @@ import gymnasium as gym
 import numpy as np
 
 import carnav_env  # noqa: F401  (registers the env ids)
-from benchmarks.evaluate import outcome, wilson_interval
-from benchmarks.rollout import run_episode
 from carnav_env.config import CarNavConfig
+from controllers.evaluation import run_episode
+from controllers.statistics import wilson_interval
 
 DYNAMIC_VARIANTS: dict[str, dict[str, bool]] = {
     "static": {},
@@ -84,7 +84,7 @@ def crossing_acceptance(
                 _near.append(float(np.min(np.linalg.norm(movers - info["pose"][:2], axis=1))))
 
             result = run_episode(env, policy, s, on_step=hook)
-            counts[outcome(result)] += 1
+            counts[result.outcome] += 1
             if result.reached:
                 times.append(result.time)
             closest = min(closest, min(near))

@@ -18,41 +18,78 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Literal
 
-from hw.config import HwConfig, load_hw_config
+from benchmarks.options import (
+    UsageError,
+    add_dataclass_arguments,
+    existing_file,
+    options_from_args,
+    user_input,
+    writable_path,
+)
 
-
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``hw`` subcommand."""
-    p = subparsers.add_parser(
-        "hw",
-        help="run a policy through the hardware adapter (real devices or --emulate)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    p.add_argument("--emulate", action="store_true", help="run against the protocol emulators")
-    p.add_argument("--scenario", default="paper", help="emulated world (default: paper)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the emulated sensors and layout")
-    p.add_argument("--policy", default="potential-field", help="policy name or model path")
-    p.add_argument("--config", type=Path, help="HwConfig TOML (addresses, scaling, limits)")
-    p.add_argument("--speedup", type=float, default=1.0, help="emulated time per wall second")
-    p.add_argument("--lockstep", action="store_true", help="deterministic, as fast as possible")
-    p.add_argument("--max-time", type=float, default=90.0, help="stop after this long [s]")
-    p.add_argument("--raw-log", type=Path, help="write every device byte to this file")
-    p.add_argument("--rrd", type=Path, help="save a rerun recording to this .rrd file")
-    p.add_argument("--gnss-loss", choices=["stop", "degrade"], help="override safety.gnss_loss")
-    p.add_argument("--position-source", choices=["nmea", "mip-gps", "mip-nav"])
-    p.add_argument("--dialect", choices=["A", "B"], default="B", help="emulated CoLa dialect")
-    p.add_argument("--replay", type=Path, help="decode a raw log (with --rrd: into rerun)")
-    p.add_argument("--arm", action="store_true", help="vehicle: arm and drive once healthy")
-    p.set_defaults(func=run)
+if TYPE_CHECKING:
+    from hw.config import HwConfig
 
 
-def _config(args: argparse.Namespace) -> HwConfig:
-    cfg = load_hw_config(args.config) if args.config else HwConfig()
+@dataclass(frozen=True)
+class HwOptions:
+    """Options of ``carnav hw``."""
+
+    emulate: bool = False
+    """Run against the protocol emulators."""
+    scenario: str = "paper"
+    """Emulated world (a scenario name)."""
+    seed: int = 0
+    """Seed of the emulated sensors and layout."""
+    policy: str = "potential-field"
+    """Policy name or model path."""
+    config: Path | None = None
+    """HwConfig TOML (addresses, scaling, limits)."""
+    speedup: float = 1.0
+    """Emulated time per wall second."""
+    lockstep: bool = False
+    """Deterministic, as fast as possible."""
+    max_time: float = 90.0
+    """Stop after this long [s]."""
+    raw_log: Path | None = None
+    """Write every device byte to this file."""
+    rrd: Path | None = None
+    """Save a rerun recording to this .rrd file."""
+    gnss_loss: Literal["stop", "degrade"] | None = None
+    """Override safety.gnss_loss."""
+    position_source: Literal["nmea", "mip-gps", "mip-nav"] | None = None
+    """Override the position source."""
+    dialect: Literal["A", "B"] = "B"
+    """Emulated CoLa dialect."""
+    replay: Path | None = None
+    """Decode a raw log (with --rrd: into rerun)."""
+    arm: bool = False
+    """Vehicle: arm and drive once healthy."""
+
+    def __post_init__(self) -> None:
+        from carnav_env.validate import integer, non_negative, positive
+
+        o = type(self).__name__
+        positive(o, speedup=self.speedup)
+        non_negative(o, max_time=self.max_time)
+        integer(o, "seed", self.seed, 0)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``hw`` options."""
+    add_dataclass_arguments(parser, HwOptions)
+
+
+def _config(args: HwOptions) -> HwConfig:
+    from hw.config import HwConfig, load_hw_config
+
+    with user_input():
+        cfg = load_hw_config(existing_file(args.config, "--config")) if args.config else HwConfig()
     if args.gnss_loss:
         cfg = dataclasses.replace(
             cfg, safety=dataclasses.replace(cfg.safety, gnss_loss=args.gnss_loss)
@@ -71,19 +108,25 @@ def _summary(res, adapter) -> str:
     )
 
 
-def run_emulated(args: argparse.Namespace, cfg: HwConfig) -> int:
+def run_emulated(args: HwOptions, cfg: HwConfig) -> int:
     """The ``--emulate`` path; returns 0 when the car reached the target."""
     import numpy as np
 
     from carnav_env.scenarios import make_scenario
-    from controllers import make_policy
+    from controllers import make_policy, policy_kind
     from hw.adapter import RealTimeAdapter
     from hw.clock import ManualClock, MonotonicClock, ScaledClock
     from hw.emulators.vehicle import EmulatedVehicle, EmulationConfig, run_free, run_lockstep
     from hw.recorder import RawLogWriter
 
+    with user_input():
+        scenario = make_scenario(args.scenario)
+        policy_kind(args.policy)
+    for flag, path in (("--raw-log", args.raw_log), ("--rrd", args.rrd)):
+        if path:
+            writable_path(path, flag)
     rng = np.random.default_rng(args.seed)
-    layout = make_scenario(args.scenario).sample(rng)
+    layout = scenario.sample(rng)
     cfg = dataclasses.replace(cfg, target=layout.target, bounds=layout.bounds)
     if args.lockstep:
         clock = ManualClock()
@@ -141,9 +184,9 @@ def run_emulated(args: argparse.Namespace, cfg: HwConfig) -> int:
             viz.close()
 
 
-def run_vehicle(args: argparse.Namespace, cfg: HwConfig) -> int:
-    """The real-device path; returns 2 when a device backend is unavailable."""
-    from controllers import make_policy
+def run_vehicle(args: HwOptions, cfg: HwConfig) -> int:
+    """The real-device path; a device backend that is unavailable is a usage error."""
+    from controllers import make_policy, policy_kind
     from hw.adapter import RealTimeAdapter, SensorHub
     from hw.clock import MonotonicClock
     from hw.drivers.actuators import BackendUnavailable, make_backend
@@ -152,12 +195,13 @@ def run_vehicle(args: argparse.Namespace, cfg: HwConfig) -> int:
     from hw.drivers.nmea_gnss import NmeaGnssDriver
     from hw.recorder import RawLogWriter
 
+    with user_input():
+        policy_kind(args.policy)
     clock = MonotonicClock()
     try:
         actuators = make_backend(cfg.actuators, clock)
     except BackendUnavailable as exc:
-        print(f"carnav hw: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(str(exc)) from exc
     raw = RawLogWriter(args.raw_log, {"config": dataclasses.asdict(cfg)}) if args.raw_log else None
     lms = Lms5xxDriver(cfg.scanner, clock, raw).start()
     gx = Gx345Driver(cfg.imu, clock, raw).start()
@@ -185,11 +229,14 @@ def run_vehicle(args: argparse.Namespace, cfg: HwConfig) -> int:
     return 0
 
 
-def run_replay(args: argparse.Namespace, cfg: HwConfig) -> int:
+def run_replay(args: HwOptions, cfg: HwConfig) -> int:
     """Decode a raw log through the drivers' decoders (and log it to rerun with ``--rrd``)."""
     from hw.recorder import RawLogReader, replay, replay_to_rerun
 
-    header = RawLogReader(args.replay).header
+    with user_input():
+        header = RawLogReader(existing_file(args.replay, "--replay")).header
+    if args.rrd:
+        writable_path(args.rrd, "--rrd")
     res = replay(args.replay, cfg)
     print(
         f"{res.records} records: {len(res.scans)} scans, {len(res.imu)} attitudes, "
@@ -207,96 +254,10 @@ def run_replay(args: argparse.Namespace, cfg: HwConfig) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``carnav hw``."""
-    if not (args.speedup > 0):
-        print(f"carnav hw: --speedup must be > 0, got {args.speedup}", file=sys.stderr)
-        return 2
-    cfg = _config(args)
-    if args.replay:
-        return run_replay(args, cfg)
-    if args.emulate:
-        return run_emulated(args, cfg)
-    return run_vehicle(args, cfg)
-
-
-def _per_call_us(fn, n: int) -> float:
-    fn()
-    t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return (time.perf_counter() - t0) / n * 1e6
-
-
-def bench(quick: bool) -> list[tuple[str, float, str]]:
-    """Codec decode costs and the emulated stack's tick cost (``carnav bench`` rows)."""
-    import numpy as np
-
-    from carnav_env.scenarios import make_scenario
-    from controllers import make_policy
-    from hw.adapter import RealTimeAdapter
-    from hw.clock import ManualClock
-    from hw.emulators.lms5xx_server import geometry_for
-    from hw.emulators.vehicle import EmulatedVehicle, run_lockstep
-    from hw.protocols import mip, nmea, sopas
-
-    n = 200 if quick else 2000
-    cfg = HwConfig()
-    g = geometry_for(cfg.env.lidar)
-    rng = np.random.default_rng(0)
-    raw = tuple(int(v) for v in rng.integers(1, 40000, g.n))
-    tel = sopas.ScanTelegram(
-        channels16=(sopas.Channel("DIST1", g.scale, 0.0, g.start_angle, g.step, raw),)
-    )
-    frame_b, frame_a = sopas.encode_scan(tel, "B"), sopas.encode_scan(tel, "A")
-    nav = mip.encode_data(
-        mip.NavData(
-            status=mip.NavStatus(2, 2, 0),
-            llh=mip.NavLlh(14.0, 100.0, 2.0, 1),
-            euler=mip.NavVec3(0.0, 0.0, 1.0, 1),
-        )
-    )
-    gga = nmea.build_gga(3600.0, 14.0361, 100.7281, 1, 9, 0.9, 28.5, -26.5)
-    rows = [
-        (
-            "hw: CoLa B scan decode (181 beams)",
-            _per_call_us(lambda: sopas.decode_frame(frame_b), n),
-            "us",
-        ),
-        (
-            "hw: CoLa A scan decode (181 beams)",
-            _per_call_us(lambda: sopas.decode_frame(frame_a), n),
-            "us",
-        ),
-        (
-            "hw: MIP NAV packet decode",
-            _per_call_us(lambda: mip.decode_data(mip.decode_packet(nav)), n),
-            "us",
-        ),
-        ("hw: NMEA GGA parse (pynmea2)", _per_call_us(lambda: nmea.parse_line(gga), n), "us"),
-    ]
-    layout = make_scenario("paper").sample(rng)
-    cfg = HwConfig(target=layout.target, bounds=layout.bounds)
-    clock = ManualClock()
-    sim = 3.0 if quick else 30.0
-    with EmulatedVehicle(cfg, layout, clock, np.random.default_rng(0)) as veh:
-        adapter = RealTimeAdapter(
-            veh.config, make_policy("potential-field", cfg.env), veh.hub, veh.daq, clock
-        )
-        step = adapter.step
-        spent = [0.0]
-
-        def timed_step(overrun: bool = False):
-            t0 = time.perf_counter()
-            rec = step(overrun)
-            spent[0] += time.perf_counter() - t0
-            return rec
-
-        adapter.step = timed_step  # type: ignore[method-assign]
-        veh.start()
-        adapter.fsm.start()
-        res = run_lockstep(adapter, veh, sim)
-    rows += [
-        ("hw: adapter tick (perception+policy+safety)", spent[0] / res.ticks * 1e3, "ms"),
-        ("hw: emulated stack, lock-step, per tick", res.wall_time / res.ticks * 1e3, "ms"),
-        ("hw: emulated stack, lock-step, sim/wall", res.sim_time / res.wall_time, "x"),
-    ]
-    return rows
+    opts: HwOptions = options_from_args(HwOptions, args)
+    cfg = _config(opts)
+    if opts.replay:
+        return run_replay(opts, cfg)
+    if opts.emulate:
+        return run_emulated(opts, cfg)
+    return run_vehicle(opts, cfg)

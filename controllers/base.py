@@ -6,9 +6,10 @@ exactly like SB3's ``PolicyPredictor``, so ``stable_baselines3.common.evaluation
 the project's evaluator and ``hw/`` drive the potential-field controller, trained agents and
 baselines the same way.
 
-* ``observation``: one ``CarNav-v0`` observation dict (``scan``, ``grid``, ``state``; see
-  :mod:`carnav_env.observation`) or a batched one with a leading batch dimension on every key
-  (a VecEnv observation). Policies see only this, never the simulator or ``info``.
+* ``observation``: one ``CarNav-v0`` observation dict (``scan``, ``grid``, ``state`` and
+  ``obstacles``, the tracked moving obstacles; see :mod:`carnav_env.observation`) or a
+  batched one with a leading batch dimension on every key (a VecEnv observation). Policies
+  see only this, never the simulator or ``info``.
 * ``action``: float32 in [−1, 1], ``(2,)`` for a single observation, ``(n, 2)`` for a batch.
 * ``state``: whatever the policy carries between calls (``None`` for stateless ones). Stateful
   policies keep *all* their memory here, never in hidden attributes, and return the updated
@@ -37,24 +38,19 @@ so a recorder maps them to the world with ``info["estimated_pose"]``. It is a re
 report for recording: nothing may feed it back into a decision. Use :func:`diagnostics_of`
 to read it from any policy (SB3 models have none).
 
-**Factory.** :func:`make_policy` builds a policy by name (``potential-field``: the reference
-controller with the §6 remedies, ``potential-field-paper``: as published,
-``potential-field-dynamic``: with tracked obstacles and Ge & Cui's relative velocities
-(issue 8), ``random``, or anything added with :func:`register_policy`) or loads a trained
-model from a path.
+**Building policies.** :func:`controllers.registry.make_policy` builds a policy by name or
+loads a trained model from a path; this module holds only the protocol, its small helpers
+and the :class:`RandomPolicy` baseline.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
-from pathlib import Path
+from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
-
-from carnav_env.config import CarNavConfig
 
 Observation = Mapping[str, NDArray]
 """A single or batched ``CarNav-v0`` observation dict."""
@@ -145,84 +141,3 @@ class RandomPolicy:
         n = batch_size(observation)
         shape = (2,) if n is None else (n, 2)
         return self.rng.uniform(-1.0, 1.0, shape).astype(np.float32), state
-
-
-PolicyFactory = Callable[..., Policy]
-_REGISTRY: dict[str, PolicyFactory] = {}
-
-
-def register_policy(name: str, factory: PolicyFactory) -> None:
-    """Make ``make_policy(name, env_config, **kw)`` call ``factory(env_config, **kw)``.
-
-    Raises:
-        ValueError: if ``name`` is already registered to a different factory.
-    """
-    if _REGISTRY.get(name, factory) is not factory:
-        raise ValueError(f"policy name {name!r} is already registered")
-    _REGISTRY[name] = factory
-
-
-def policy_names() -> tuple[str, ...]:
-    """Registered policy names, sorted."""
-    return tuple(sorted(_REGISTRY))
-
-
-def _make_potential_field(env_config: CarNavConfig, **kw: Any) -> Policy:
-    from controllers.reference import PotentialFieldPolicy
-
-    return PotentialFieldPolicy(env_config, **kw)
-
-
-def _make_potential_field_paper(env_config: CarNavConfig, **kw: Any) -> Policy:
-    from controllers.reference import PotentialFieldConfig, PotentialFieldPolicy
-
-    return PotentialFieldPolicy(env_config, PotentialFieldConfig.paper(**kw))
-
-
-def _make_potential_field_dynamic(env_config: CarNavConfig, **kw: Any) -> Policy:
-    from controllers.reference import PotentialFieldConfig, PotentialFieldPolicy
-
-    return PotentialFieldPolicy(env_config, PotentialFieldConfig.dynamic(**kw))
-
-
-def _make_random(env_config: CarNavConfig, **kw: Any) -> Policy:
-    return RandomPolicy(**kw)
-
-
-register_policy("potential-field", _make_potential_field)
-register_policy("potential-field-paper", _make_potential_field_paper)
-register_policy("potential-field-dynamic", _make_potential_field_dynamic)
-register_policy("random", _make_random)
-
-
-def make_policy(name: str, env_config: CarNavConfig | None = None, **kw: Any) -> Policy:
-    """Build a policy by registered name, or load a trained model from a path.
-
-    Args:
-        name: A registered name (:func:`policy_names`: ``potential-field``, ``random``, …), or
-            the path of a saved model (a ``.zip`` or an existing file), which is handed to
-            ``controllers.rl.load_policy(path, env_config, **kw)``.
-        env_config: The env's configuration (limits, geometry, grid, decision period);
-            ``CarNavConfig()`` if omitted.
-        **kw: Passed to the factory, e.g. ``config=PotentialFieldConfig.paper()`` or
-            ``rng=seed`` for ``random``.
-
-    Raises:
-        ValueError: for an unknown name that is not a model path.
-    """
-    env_config = CarNavConfig() if env_config is None else env_config
-    if not isinstance(env_config, CarNavConfig):
-        raise ValueError(f"env_config must be a CarNavConfig, got {env_config!r}")
-    if name in _REGISTRY:
-        return _REGISTRY[name](env_config, **kw)
-    if name.endswith(".zip") or Path(name).is_file():
-        try:
-            from controllers.rl import load_policy  # type: ignore[attr-defined]
-        except ImportError as exc:
-            raise ValueError(
-                f"cannot load model {name!r}: controllers.rl.load_policy is unavailable ({exc})"
-            ) from exc
-        return load_policy(name, env_config, **kw)
-    raise ValueError(
-        f"unknown policy {name!r}; known: {list(policy_names())} or a path to a saved model"
-    )

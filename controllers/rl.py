@@ -9,7 +9,8 @@ sees the *same* observation: the egocentric crop of the occupancy-probability gr
 * :class:`CarNavExtractor`: a small "patchify" CNN for ``grid`` (two non-overlapping
   strided convolutions, STACK §3) and an MLP for the vector part (``scan`` clipped and
   scaled to [0, 1], ``state`` scaled by fixed physical scales), concatenated.
-* :class:`AgentConfig` and :func:`make_model`: PPO (default) or SAC on a VecEnv, every
+* :class:`AgentConfig` (defined in the torch-free :mod:`controllers.rl_config`) and
+  :func:`make_model`: PPO (default) or SAC on a VecEnv, every
   random draw seeded. SAC drops the grid (:func:`observation_keys`): with the CNN it
   trains at about 10 steps/s on these CPUs and its Dict replay buffer would store two
   grids per transition (STACK §3).
@@ -26,9 +27,8 @@ import math
 import warnings
 import zipfile
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -43,10 +43,9 @@ from torch import nn
 
 from carnav_env.config import CarNavConfig
 from carnav_env.observation import STATE_FIELDS, STATE_INDEX
-from carnav_env.validate import in_range, integer, invalid
 from controllers.base import Observation
+from controllers.rl_config import AgentConfig, Algo, observation_keys, sidecar_path
 
-Algo = Literal["ppo", "sac"]
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 """SB3 classes by algorithm name."""
 
@@ -169,116 +168,6 @@ class CarNavExtractor(BaseFeaturesExtractor):
         if not self.use_grid:
             return vec
         return th.cat([self.cnn_head(self.cnn(observations["grid"])), vec], dim=1)
-
-
-# --------------------------------------------------------------------------- config
-@dataclass(frozen=True)
-class AgentConfig:
-    """Network and algorithm settings of an RL agent (PPO defaults after STACK §3, §8.5)."""
-
-    algo: Algo = "ppo"
-    """Algorithm: ``ppo`` or ``sac``."""
-    grid: bool | None = None
-    """Feed the occupancy-grid crop through the CNN; ``None``: yes for PPO, no for SAC."""
-    cnn_dim: int = 128
-    """Output width of the grid CNN."""
-    mlp_dims: tuple[int, ...] = (128, 64)
-    """Widths of the vector MLP (scan + state)."""
-    net_arch: tuple[int, ...] = (64, 64)
-    """Hidden widths of the policy and value (or Q) heads on top of the features."""
-    scan_clip: float = 20.0
-    """Ranges beyond this read as this in the network input [m]."""
-    goal_scale: float = 20.0
-    """Scale of the goal coordinates and distance in the network input [m]."""
-    learning_rate: float = 3e-4
-    """Adam learning rate."""
-    gamma: float = 0.99
-    """Discount factor."""
-    batch_size: int = 256
-    """Minibatch size."""
-    n_steps: int = 256
-    """PPO: rollout length per env."""
-    n_epochs: int = 10
-    """PPO: optimisation epochs per rollout."""
-    gae_lambda: float = 0.95
-    """PPO: GAE λ."""
-    clip_range: float = 0.2
-    """PPO: clipping of the probability ratio."""
-    ent_coef: float = 0.0
-    """PPO: entropy bonus weight."""
-    log_std_init: float = -0.5
-    """PPO: initial log standard deviation of the Gaussian actions."""
-    buffer_size: int = 100_000
-    """SAC: replay buffer size (transitions)."""
-    learning_starts: int = 1_000
-    """SAC: transitions collected before the first update."""
-    train_freq: int = 4
-    """SAC: env steps between updates."""
-    tau: float = 0.005
-    """SAC: target network soft-update rate."""
-    gradient_steps: int = 1
-    """SAC: gradient steps per update (−1: as many as env steps since the last one)."""
-
-    def __post_init__(self) -> None:
-        o = type(self).__name__
-        if self.algo not in ALGORITHMS:
-            raise invalid(o, "algo", self.algo, f"must be one of {list(ALGORITHMS)}")
-        if self.grid is not None and not isinstance(self.grid, bool):
-            raise invalid(o, "grid", self.grid, "must be a bool or None")
-        for name in (
-            "cnn_dim",
-            "batch_size",
-            "n_steps",
-            "n_epochs",
-            "buffer_size",
-            "train_freq",
-        ):
-            integer(o, name, getattr(self, name), 1)
-        gs = self.gradient_steps
-        if not (isinstance(gs, int) and not isinstance(gs, bool) and (gs >= 1 or gs == -1)):
-            raise invalid(o, "gradient_steps", gs, "must be >= 1 or -1")
-        integer(o, "learning_starts", self.learning_starts, 0)
-        for name in ("mlp_dims", "net_arch"):
-            value = tuple(getattr(self, name))
-            if not value or not all(isinstance(v, int) and v >= 1 for v in value):
-                raise invalid(o, name, value, "must be positive int widths")
-            object.__setattr__(self, name, value)
-        in_range(o, "scan_clip", self.scan_clip, 0.0, math.inf, False)
-        in_range(o, "goal_scale", self.goal_scale, 0.0, math.inf, False)
-        in_range(o, "learning_rate", self.learning_rate, 0.0, 1.0, False)
-        in_range(o, "gamma", self.gamma, 0.0, 1.0, False)
-        in_range(o, "gae_lambda", self.gae_lambda, 0.0, 1.0, True)
-        in_range(o, "clip_range", self.clip_range, 0.0, 1.0, False)
-        in_range(o, "ent_coef", self.ent_coef, 0.0, 1.0, True)
-        in_range(o, "log_std_init", self.log_std_init, -5.0, 2.0, True)
-        in_range(o, "tau", self.tau, 0.0, 1.0, False)
-
-    @property
-    def uses_grid(self) -> bool:
-        """Whether the network sees the grid (``grid``, or the algorithm's default)."""
-        return (self.algo == "ppo") if self.grid is None else self.grid
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain JSON-ready dict of every field."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> AgentConfig:
-        """Inverse of :meth:`to_dict`; unknown keys are errors.
-
-        Raises:
-            ValueError: naming an unknown key.
-        """
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown AgentConfig settings {unknown}; known: {sorted(known)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
-
-
-def observation_keys(config: AgentConfig) -> tuple[str, ...]:
-    """The observation keys the agent consumes, in a fixed order."""
-    return ("grid", "scan", "state") if config.uses_grid else ("scan", "state")
 
 
 def select_observation(env: gym.Env, config: AgentConfig) -> gym.Env:
@@ -404,12 +293,6 @@ class RLPolicy:
         )
         action = np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
         return action, state
-
-
-def sidecar_path(model_path: str | Path) -> Path:
-    """The JSON written next to a model zip: ``model.zip`` → ``model.json``."""
-    p = Path(model_path)
-    return p.with_suffix(".json")
 
 
 def detect_algo(model_path: str | Path) -> Algo:

@@ -47,10 +47,10 @@ def test_sb3_checker_passes_without_warnings():
         sb3_check_env(env.unwrapped, warn=True)
 
 
-def _rollout(seed, n=400, env_id="CarNav-v0"):
+def _rollout(seed, n=400, env_id="CarNav-v0", scenario="random"):
     env = gym.make(
         env_id,
-        scenario="random",
+        scenario=scenario,
         max_episode_steps=150,
         config=CarNavConfig(lidar=LidarConfig(range_noise_std=0.02, dropout_prob=0.05)),
     )
@@ -69,24 +69,27 @@ def _rollout(seed, n=400, env_id="CarNav-v0"):
 
 
 def _flatten(frames):
+    """Every observation key (sorted), then the reward and the true pose of each step."""
     out = []
     for f in frames:
-        if isinstance(f, dict):
-            out += [f["scan"], f["grid"], f["state"]]
-        else:
-            obs, r, pose = f
-            out += [obs["scan"], obs["grid"], obs["state"], np.array([r]), pose]
+        obs, extra = (f, []) if isinstance(f, dict) else (f[0], [np.array([f[1]]), f[2]])
+        out += [obs[k] for k in sorted(obs)] + extra
     return out
 
 
-def test_same_seed_same_episode_bit_for_bit_across_auto_resets():
-    a, resets = _rollout(5)
-    b, _ = _rollout(5)
-    c, _ = _rollout(6)
+@pytest.mark.parametrize("scenario", ["random", "dynamic"])
+def test_same_seed_same_episode_bit_for_bit_across_auto_resets(scenario):
+    a, resets = _rollout(5, scenario=scenario)
+    b, _ = _rollout(5, scenario=scenario)
+    c, _ = _rollout(6, scenario=scenario)
     assert resets >= 1  # the run crosses at least one reset
+    keys = sorted(a[0])
+    assert keys == ["grid", "obstacles", "scan", "state"]  # every key is compared
+    tracked = [f[0]["obstacles"] for f in a[1:] if isinstance(f, tuple)]
+    assert np.count_nonzero(np.concatenate(tracked)) > 0  # the tracks are not all empty
     fa, fb = _flatten(a), _flatten(b)
     assert len(fa) == len(fb)
-    assert all(np.array_equal(x, y) for x, y in zip(fa, fb, strict=True))
+    assert all(x.dtype == y.dtype and np.array_equal(x, y) for x, y in zip(fa, fb, strict=True))
     assert not all(np.array_equal(x, y) for x, y in zip(fa, _flatten(c), strict=False))
 
 

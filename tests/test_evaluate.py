@@ -1,8 +1,7 @@
-"""Tests of benchmarks/evaluate.py: statistics, the suite, determinism, outputs and Ray."""
+"""Tests of the evaluation suite (controllers.evaluation, .statistics, .reports) and its CLI."""
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 
@@ -12,20 +11,23 @@ from PIL import Image
 from scipy import stats
 
 import carnav_env  # noqa: F401
-from benchmarks import cli
-from benchmarks import evaluate as ev
-from benchmarks.evaluate import (
+from benchmarks.cli import main
+from benchmarks.evaluate import EvaluateOptions
+from controllers.evaluation import (
+    EpisodeResult,
     EpisodeSpec,
     PolicySpec,
     SuiteConfig,
-    bootstrap_interval,
     run_chunk,
     run_suite,
+)
+from controllers.reports import write_outputs
+from controllers.statistics import (
+    bootstrap_interval,
     summarise,
     summary_table,
     t_interval,
     wilson_interval,
-    write_outputs,
 )
 
 
@@ -47,6 +49,17 @@ def test_wilson_edges_and_errors():
     for k, n in ((3, 2), (-1, 5), (1.5, 3)):
         with pytest.raises(ValueError, match="k="):
             wilson_interval(k, n)
+
+
+def test_t_interval_quantile_is_scipy_stats_t_bit_for_bit():
+    rng = np.random.default_rng(4)
+    for n in (2, 3, 5, 17, 200, 1000):
+        x = rng.normal(3.0, 2.0, n)
+        for conf in (0.9, 0.95, 0.99):
+            m, lo, hi = t_interval(x, conf)
+            se = x.std(ddof=1) / math.sqrt(n)
+            q = stats.t.ppf(0.5 + conf / 2, n - 1)
+            assert (lo, hi) == (m - q * se, m + q * se)
 
 
 def test_t_interval_hand_values():
@@ -145,26 +158,57 @@ def test_default_suite_has_paper_scenarios_and_200_random_layouts():
 @pytest.mark.parametrize(
     ("kw", "match"),
     [
-        ({"difficulties": (0.0, 1.5)}, "difficulties"),
-        ({"difficulties": (0.5, 0.5)}, "duplicates"),
-        ({"paper_scenarios": ("nope",)}, "nope"),
-        ({"layouts_per_difficulty": -1}, "layouts_per_difficulty"),
-        ({"paper_scenarios": (), "layouts_per_difficulty": 0}, "empty"),
+        ({"difficulties": (0.0, 1.5)}, r"difficulties=\(0.0, 1.5\) is invalid: \[1.5\]"),
+        ({"difficulties": (0.5, 0.5)}, "difficulties=.* is invalid: has duplicates"),
+        ({"paper_scenarios": ("nope",)}, r"paper_scenarios=\('nope',\) is invalid: .*known"),
+        ({"dynamic_scenarios": ("x",)}, r"dynamic_scenarios=\('x',\) is invalid"),
+        ({"layouts_per_difficulty": -1}, "layouts_per_difficulty=-1 is invalid"),
+        ({"seed": 1.5}, "seed=1.5 is invalid"),
+        ({"paper_scenarios": (), "layouts_per_difficulty": 0}, r"paper_scenarios=\(\) .* empty"),
     ],
 )
 def test_suite_config_rejects_bad_values(kw, match):
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(ValueError, match="SuiteConfig." + match):
         SuiteConfig(**kw)
 
 
-def test_policy_spec_parse():
-    assert PolicySpec.parse("random", "E") == PolicySpec("random", "random", "E")
-    assert PolicySpec.parse("ref=potential-field", "E") == PolicySpec("ref", "potential-field", "E")
-    assert PolicySpec.parse("runs/a/model.zip@CarNav-v0", "E") == PolicySpec(
-        "model", "runs/a/model.zip", "CarNav-v0"
+def test_policy_spec_parse(tmp_path):
+    fast = "CarNav-fast-v0"
+    assert PolicySpec.parse("random", fast) == PolicySpec("random", "random", fast)
+    ref = PolicySpec("ref", "potential-field", fast)
+    assert PolicySpec.parse("ref=potential-field", fast) == ref
+    model = tmp_path / "model.zip"
+    model.write_bytes(b"")
+    assert PolicySpec.parse(f"{model}@CarNav-v0", fast) == PolicySpec(
+        "model", str(model), "CarNav-v0"
     )
+    assert PolicySpec.parse(str(model), fast).is_model and not ref.is_model
     with pytest.raises(ValueError, match="no policy name"):
-        PolicySpec.parse("x=", "E")
+        PolicySpec.parse("x=", fast)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("potental-field", "unknown policy 'potental-field'; accepted: potential-field, "),
+        ("missing.zip", "no model file at 'missing.zip'; accepted: potential-field, "),
+        ("random@CarNav-v9", "env_id='CarNav-v9' is invalid: known: "),
+    ],
+)
+def test_policy_spec_rejects_a_mistyped_name_or_env_naming_it(text, match):
+    """A typo is not a model path: the error names the value and what is accepted."""
+    with pytest.raises(ValueError, match=match) as err:
+        PolicySpec.parse(text, "CarNav-fast-v0")
+    if "env" not in match:
+        assert "random" in str(err.value) and "saved model (.zip)" in str(err.value)
+
+
+def test_evaluate_options_defaults_are_the_suite_defaults():
+    opts, suite = EvaluateOptions(), SuiteConfig()
+    assert opts.paper_scenarios == suite.paper_scenarios
+    assert opts.difficulties == suite.difficulties
+    assert opts.layouts_per_difficulty == suite.layouts_per_difficulty
+    assert opts.seed == suite.seed
 
 
 # ------------------------------------------------------------------------- summaries
@@ -203,6 +247,36 @@ def test_summarise_hand_computed():
     assert s["decisions_per_s"] == pytest.approx(100.0)
     none = summarise([_rec("timeout")])
     assert none["success_rate"] == 0.0 and math.isnan(none["mean_time_to_goal"])
+    far = summarise([_rec("success", clearance=math.inf), _rec("success", clearance=math.inf)])
+    assert far["min_clearance_worst"] == math.inf and math.isnan(far["min_clearance_mean"])
+
+
+def test_summarise_reads_episode_results_like_records():
+    """One summary for both: ``carnav rollout``'s results and the suite's records."""
+    results = [
+        EpisodeResult(0, True, False, 12.0, 15.0, 0.8, 12.5, 240, 900.0),
+        EpisodeResult(1, False, True, 3.0, 2.0, 0.0, 12.5, 60, 1100.0),
+        EpisodeResult(2, False, False, 60.0, 40.0, 2.0, 12.5, 1200, 1000.0),
+        EpisodeResult(3, True, False, 20.0, 25.0, 1.1, 12.5, 400, 1000.0),
+    ]
+    assert [r.outcome for r in results] == ["success", "collision", "timeout", "success"]
+    assert results[0].path_ratio == pytest.approx(15.0 / 12.5)
+    records = [
+        {
+            "outcome": r.outcome,
+            "time": r.time,
+            "path_ratio": r.path_ratio,
+            "min_clearance": r.min_clearance,
+            "decisions_per_second": r.decisions_per_second,
+        }
+        for r in results
+    ]
+    s = summarise(results)
+    assert s == summarise(records)
+    assert s["success_rate"] == 0.5 and s["collision_rate"] == 0.25
+    assert s["mean_time_to_goal"] == pytest.approx(16.0)
+    assert s["path_ratio"] == pytest.approx((1.2 + 2.0) / 2)
+    assert s["min_clearance_worst"] == 0.0
 
 
 def test_summary_table_groups():
@@ -298,34 +372,34 @@ def test_outputs_markdown_csv_and_plots(tmp_path):
 
 
 def test_cli_evaluate_end_to_end(tmp_path, capsys):
-    assert "benchmarks.evaluate" in cli.SUBCOMMAND_MODULES
-    assert "benchmarks.train" in cli.SUBCOMMAND_MODULES
-    parser = argparse.ArgumentParser(prog="carnav")
-    ev.register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(
-        [
-            "evaluate",
-            "--policy",
-            "random",
-            "--paper-scenarios",
-            "experiment-box",
-            "--difficulties",
-            "0",
-            "--layouts-per-difficulty",
-            "1",
-            "--no-plots",
-            "--no-progress",
-            "--out",
-            str(tmp_path),
-        ]
-    )
-    assert args.func(args) == 0
+    args = ["evaluate", "--policy", "random", "--paper-scenarios", "experiment-box"]
+    args += ["--difficulties", "0", "--layouts-per-difficulty", "1", "--dynamic-layouts", "0"]
+    assert main([*args, "--no-plots", "--no-progress", "--out", str(tmp_path)]) == 0
     assert "random" in capsys.readouterr().out
     md = (tmp_path / "evaluation.md").read_text()
-    assert "| random | random | 1 |" in md
-    bad = parser.parse_args(["evaluate", "--policy", "x=missing.zip", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit, match="missing.zip"):
-        bad.func(bad)
+    assert "| random | random | 1 |" in md and "| random | experiment-box | " in md
+    with (tmp_path / "evaluation.csv").open() as fh:
+        assert next(csv.reader(fh))[:4] == ["policy", "group", "n", "success_rate"]
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--policy", "x=missing.zip"], "no model file at 'missing.zip'; accepted: "),
+        (["--policy", "potental-field"], "unknown policy 'potental-field'; accepted: "),
+        (["--paper-scenarios", "nope"], "paper_scenarios=('nope',) is invalid"),
+        (["--difficulties", "2"], "difficulties=(2.0,) is invalid"),
+        (["--config", "missing.toml"], "--config 'missing.toml': no such file"),
+        (["--chunk-size", "0"], "EvaluateOptions.chunk_size=0 is invalid"),
+        (["--policy", "random", "--policy", "random"], "duplicate labels"),
+    ],
+)
+def test_cli_evaluate_bad_input_is_one_line_exit_2(args, message, tmp_path, capsys):
+    assert main(["evaluate", *args, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("carnav evaluate: error: ") and message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_ray_fan_out_matches_local():

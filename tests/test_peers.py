@@ -3,7 +3,7 @@ import sys
 
 import pytest
 
-from benchmarks import peers
+from benchmarks.speed import peers
 
 
 def test_bench_without_irsim_returns_not_installed_row(monkeypatch):

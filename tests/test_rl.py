@@ -1,11 +1,10 @@
-"""Tests of controllers/rl.py (extractor, config, policy, loading) and benchmarks/train.py."""
+"""Tests of controllers/rl.py (extractor, config, policy, loading), controllers/training.py
+(curriculum, train) and the ``carnav train`` command."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
-import time
 import warnings
 
 import gymnasium as gym
@@ -15,21 +14,14 @@ import torch as th
 from gymnasium import spaces
 
 import carnav_env  # noqa: F401
-from benchmarks.rollout import run_episode
-from benchmarks.train import (
-    CurriculumCallback,
-    CurriculumScenario,
-    CurriculumSchedule,
-    TrainConfig,
-    add_dataclass_arguments,
-    dataclass_from_args,
-    field_docs,
-    train,
-)
+from benchmarks.cli import main
+from benchmarks.options import add_dataclass_arguments, dataclass_from_args, field_docs
 from carnav_env.config import CarNavConfig, LidarConfig
 from carnav_env.observation import STATE_FIELDS, STATE_INDEX, observation_space
 from carnav_env.scenarios import RandomScenario
 from controllers import make_policy
+from controllers.callbacks import CurriculumCallback
+from controllers.evaluation import run_episode
 from controllers.rl import (
     AgentConfig,
     CarNavExtractor,
@@ -40,6 +32,13 @@ from controllers.rl import (
     observation_keys,
     select_observation,
     sidecar_path,
+)
+from controllers.training import (
+    CurriculumScenario,
+    CurriculumSchedule,
+    TrainConfig,
+    make_train_env,
+    train,
 )
 
 th.set_num_threads(1)
@@ -208,21 +207,57 @@ def test_curriculum_scenario_draws_difficulty_from_its_rng():
         CurriculumScenario(options={"no_such_knob": 1})
 
 
-def test_curriculum_callback_promotes_all_scenarios():
-    scs = [CurriculumScenario(0.2), CurriculumScenario(0.2)]
+def _curriculum_env(vec_env_cls=None, **kw):
+    t = TrainConfig(n_envs=2, timesteps=10_000, checkpoint_every=0, progress=False)
+    return make_train_env(
+        t, AgentConfig(algo="sac"), CurriculumSchedule(), vec_env_cls=vec_env_cls, **kw
+    )
+
+
+def _promote_twice(venv):
     cb = CurriculumCallback(
-        scs,
-        CurriculumSchedule(window=4, promote_at=0.75, ramp_fraction=0.0),
-        total_timesteps=10_000,
+        venv, CurriculumSchedule(window=4, promote_at=0.75, ramp_fraction=0.0), 10_000
     )
     ok, bad = {"goal_reached": True}, {"goal_reached": False}
     cb.record([True, False], [ok, bad], 10)  # only finished episodes count
     cb.record([True, True], [ok, bad], 20)
     assert cb.level == pytest.approx(0.2) and len(cb.outcomes) == 3
+    assert [s.level for s in venv.get_attr("scenario")] == [pytest.approx(0.2)] * 2
     cb.record([True, False], [ok, ok], 30)  # 3 of 4 succeeded -> promote, window cleared
-    assert cb.level == pytest.approx(0.3) and all(s.level == pytest.approx(0.3) for s in scs)
-    assert len(cb.outcomes) == 0 and cb.promotions == [(30, pytest.approx(0.3))]
+    assert cb.level == pytest.approx(0.3) and len(cb.outcomes) == 0
+    assert cb.promotions == [(30, pytest.approx(0.3))]
     assert cb.success_rate == pytest.approx(0.75)
+    cb.record([True, True], [ok, ok], 40)
+    cb.record([True, True], [ok, ok], 50)  # promoted again
+    return cb
+
+
+def test_curriculum_callback_moves_every_env_in_process():
+    venv = _curriculum_env()
+    cb = _promote_twice(venv)
+    assert cb.level == pytest.approx(0.4)
+    assert venv.get_attr("curriculum_level") == [pytest.approx(0.4)] * 2
+    scenarios = [e.unwrapped.scenario for e in venv.envs]
+    assert all(s.level == pytest.approx(0.4) for s in scenarios)
+    venv.close()
+
+
+def test_curriculum_callback_moves_subprocess_envs_and_their_draws():
+    """Through a SubprocVecEnv the level reaches the scenarios in the workers."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = _curriculum_env(SubprocVecEnv, vec_env_kwargs={"start_method": "fork"})
+    assert [s.level for s in venv.get_attr("scenario")] == [pytest.approx(0.2)] * 2
+    cb = _promote_twice(venv)
+    assert cb.level == pytest.approx(0.4)
+    assert [s.level for s in venv.get_attr("scenario")] == [pytest.approx(0.4)] * 2
+    venv.env_method("set_curriculum_level", 1.0)  # what the callback sends
+    drawn = []
+    for _ in range(6):
+        venv.reset()
+        drawn += [s.last_difficulty for s in venv.get_attr("scenario")]
+    assert max(drawn) > 0.4 and all(0.0 <= d <= 1.0 for d in drawn)
+    venv.close()
 
 
 # ------------------------------------------------------------------------- dataclass CLI
@@ -375,7 +410,6 @@ def test_ppo_learns_empty_to_reward_threshold(tmp_path):
     5–15 m away earns the distance + 10 − 0.1·time, so the threshold 12 needs nearly every
     episode to succeed.
     """
-    t0 = time.perf_counter()
     cfg = TrainConfig(
         scenario="empty",
         curriculum=False,
@@ -388,7 +422,7 @@ def test_ppo_learns_empty_to_reward_threshold(tmp_path):
         progress=False,
     )
     res = train(cfg, AgentConfig(grid=False), command="test")
-    train_s = time.perf_counter() - t0
+    assert res.metadata["timesteps_done"] >= 40_960 and not res.metadata["stopped_by_time_limit"]
     pol = load_policy(res.model_path, CarNavConfig(**FAST))
     env = gym.make("CarNav-fast-v0", scenario="empty")
     returns, reached = [], []
@@ -408,48 +442,16 @@ def test_ppo_learns_empty_to_reward_threshold(tmp_path):
     baseline = [run_episode(env, rnd, s).reached for s in range(500, 505)]
     env.close()
     assert not any(baseline)
-    assert np.mean(returns) >= 12.0, (np.mean(returns), reached, train_s)
+    assert np.mean(returns) >= 12.0, (np.mean(returns), reached)
     assert np.mean(reached) >= 0.9
-    assert math.isfinite(train_s)
 
 
 def test_cli_train_writes_model_sidecar_and_checkpoints(tmp_path, capsys):
-    from benchmarks import train as train_mod
-
-    parser = argparse.ArgumentParser(prog="carnav")
-    train_mod.register(parser.add_subparsers(dest="command"))
-    args = parser.parse_args(
-        [
-            "train",
-            "--scenario",
-            "empty",
-            "--no-curriculum",
-            "--timesteps",
-            "128",
-            "--n-envs",
-            "1",
-            "--n-steps",
-            "64",
-            "--batch-size",
-            "32",
-            "--n-epochs",
-            "1",
-            "--grid",
-            "no",
-            "--checkpoint-every",
-            "64",
-            "--no-progress",
-            "--out",
-            str(tmp_path),
-            "--name",
-            "cli",
-            "--seed",
-            "5",
-            "--scenario-option",
-            "max_distance=8",
-        ]
-    )
-    assert args.func(args) == 0
+    args = ["train", "--scenario", "empty", "--no-curriculum", "--timesteps", "128"]
+    args += ["--n-envs", "1", "--n-steps", "64", "--batch-size", "32", "--n-epochs", "1"]
+    args += ["--grid", "no", "--checkpoint-every", "64", "--no-progress", "--out", str(tmp_path)]
+    args += ["--name", "cli", "--seed", "5", "--scenario-option", "max_distance=8"]
+    assert main(args) == 0
     run_dir = tmp_path / "cli"
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == [
         "model_128_steps.zip",
@@ -461,6 +463,29 @@ def test_cli_train_writes_model_sidecar_and_checkpoints(tmp_path, capsys):
     assert "model.zip" in capsys.readouterr().out
     pol = load_policy(run_dir / "checkpoints" / "model_64_steps.zip")  # no sidecar: detected
     assert pol.keys == ("scan", "state")
-    bad = parser.parse_args(["train", "--scenario", "empty", "--timesteps", "10"])
-    with pytest.raises(SystemExit, match="curriculum"):
-        bad.func(bad)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["--scenario", "empty"],
+            "TrainConfig.curriculum=True is invalid: needs scenario=",
+        ),
+        (
+            ["--scenario", "nope", "--no-curriculum"],
+            "TrainConfig.scenario='nope' is invalid",
+        ),
+        (["--timesteps", "0"], "TrainConfig.timesteps=0 is invalid"),
+        (["--gamma", "1.5"], "AgentConfig.gamma=1.5 is invalid"),
+        (["--window", "0"], "CurriculumSchedule.window=0 is invalid"),
+        (["--config", "missing.toml"], "--config 'missing.toml': no such file"),
+        (["--scenario-option", "difficulty=1"], "'difficulty' is set by the curriculum"),
+        (["--scenario-option", "nokey"], "--scenario-option 'nokey': expected KEY=VALUE"),
+    ],
+)
+def test_cli_train_bad_input_is_one_line_exit_2(args, message, tmp_path, capsys):
+    assert main(["train", *args, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("carnav train: error: ") and message in err
+    assert err.count("\n") == 1 and not any(tmp_path.iterdir())

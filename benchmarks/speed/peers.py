@@ -14,7 +14,7 @@ rate; ir-sim: speed and steering angle, its ``steer`` mode) and reset when an ep
 ends (collision or goal) or after 1200 steps, CarNav's time limit. Timing starts after a
 warm-up, and both figures are median block rates: ir-sim's over 5 equal blocks
 (:func:`irsim_block_rates` gives them all, best included), ours as
-:func:`benchmarks.throughput.env_steps_per_second` reports it, in the same call.
+:func:`benchmarks.speed.throughput.env_steps_per_second` reports it, in the same call.
 
 What one step costs, and why the ratio favours neither side by construction but is not
 like for like:
@@ -189,8 +189,8 @@ def irsim_steps_per_second(steps: int) -> float:
 
 
 def _carnav_steps_per_second(steps: int) -> float:
-    """CarNav-v0 steps/s at 181 beams (median block) from :mod:`benchmarks.throughput`."""
-    from benchmarks.throughput import env_steps_per_second
+    """CarNav-v0 steps/s at 181 beams (median block) from :mod:`benchmarks.speed.throughput`."""
+    from benchmarks.speed.throughput import env_steps_per_second
 
     return env_steps_per_second(181, steps)[0]
 

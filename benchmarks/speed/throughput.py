@@ -11,7 +11,6 @@ it).
 from __future__ import annotations
 
 import gc
-import os
 import statistics
 import time
 
@@ -101,11 +100,6 @@ def median_reset_ms(resets: int = 300, scenario: str = "random") -> float:
         times.append(time.perf_counter() - t0)
     env.close()
     return 1e3 * statistics.median(times)
-
-
-def _rss_mb() -> float:
-    with open(f"/proc/{os.getpid()}/statm") as fh:
-        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 _RSS_SCRIPT = """

@@ -4,12 +4,12 @@
   ``PotentialFieldPolicy.predict`` (crop → clusters → forces → ∇F → u1, u2 → action) on
   observations recorded along real episodes; the target is ≤ 0.5 ms median.
 * :func:`evaluate_layouts`: success rate, collision rate and time to goal over seeded
-  layouts of a scenario, through the env (``run_episode`` of :mod:`benchmarks.rollout`).
+  layouts of a scenario, through the env (:func:`controllers.evaluation.run_episode`).
 
 Run the 100-layout evaluation with::
 
-    python -m benchmarks.policy_bench --episodes 100 --preset default
-    python -m benchmarks.policy_bench --episodes 100 --preset paper
+    python -m benchmarks.speed.policy_bench --episodes 100 --preset default
+    python -m benchmarks.speed.policy_bench --episodes 100 --preset paper
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ import gymnasium as gym
 import numpy as np
 
 import carnav_env  # noqa: F401  (registers the env ids)
-from benchmarks.rollout import run_episode, summarise
+from controllers.evaluation import run_episode
 from controllers.reference import PotentialFieldConfig, PotentialFieldPolicy
+from controllers.statistics import summarise
 
 PRESETS = {"default": PotentialFieldConfig, "paper": PotentialFieldConfig.paper}
 """Named controller configurations."""
@@ -104,7 +105,7 @@ def evaluate_layouts(
         scenario_options: Scenario dataclass fields (e.g. ``{"difficulty": 0.8}``).
 
     Returns:
-        :func:`benchmarks.rollout.summarise` of the episodes plus ``timeout_rate``.
+        :func:`controllers.statistics.summarise` of the episodes.
     """
     kwargs: dict[str, Any] = {"scenario": scenario}
     if scenario_options:
@@ -113,9 +114,7 @@ def evaluate_layouts(
     policy = PotentialFieldPolicy(env.unwrapped.config, config)
     results = [run_episode(env, policy, seed + i) for i in range(episodes)]
     env.close()
-    summary = summarise(results)
-    summary["timeout_rate"] = sum(not (r.reached or r.collision) for r in results) / episodes
-    return summary
+    return summarise(results)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,1 @@
+"""Speed benchmarks: each module's ``bench(quick)`` returns the rows ``carnav bench`` prints."""
