@@ -87,7 +87,8 @@ def integrate(state, u1, steer_rate, wheelbase, max_steer, dt, n_steps, use_rk4)
         else:
             s = euler_step(s, u1, steer_rate, wheelbase, dt)
         _clamp_steer(s, max_steer)
-        out[k] = s
+        for j in range(4):  # not out[k] = s: numba's row-assignment overload costs ~4 s to compile
+            out[k, j] = s[j]
     return out
 
 

@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import special
 
 Z95 = 1.959963984540054
 """Standard-normal quantile of 0.975."""
@@ -67,6 +66,8 @@ def t_interval(
     mean = float(a.mean())
     if a.size < 2:
         return mean, math.nan, math.nan
+    from scipy import special  # imported here: a one-episode summary never needs it
+
     se = float(a.std(ddof=1)) / math.sqrt(a.size)
     q = float(special.stdtrit(a.size - 1, 0.5 + confidence / 2))
     return mean, mean - q * se, mean + q * se
