@@ -9,12 +9,15 @@ Rows:
   kernel compiles, as on the first run after an install.
 
 Each figure is the median wall time of fresh processes (the cold one runs once in quick
-mode). Targets: ``--help`` ≤ 1 s, warm ≤ 3 s, cold ≤ 25 s.
+mode), and for the rollouts also their CPU time (user + system): on a shared machine the
+wall time grows with the load, the CPU time much less, and on a quiet one the two meet.
+Targets: ``--help`` ≤ 1 s, warm ≤ 3 s, cold ≤ 25 s.
 """
 
 from __future__ import annotations
 
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -36,12 +39,13 @@ def carnav_command() -> list[str]:
     return [sys.executable, "-c", "import sys; from benchmarks.cli import main; sys.exit(main())"]
 
 
-def wall_seconds(args: Sequence[str], env: dict[str, str] | None = None) -> float:
-    """Wall time [s] of one ``carnav`` process with ``args``.
+def timed_run(args: Sequence[str], env: dict[str, str] | None = None) -> tuple[float, float]:
+    """``(wall, cpu)`` seconds of one ``carnav`` process with ``args`` (cpu: user + system).
 
     Raises:
         RuntimeError: if the process fails (its stderr is in the message).
     """
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(
         [*carnav_command(), *args],
@@ -50,44 +54,37 @@ def wall_seconds(args: Sequence[str], env: dict[str, str] | None = None) -> floa
         env={**os.environ, **(env or {})},
         check=False,
     )
-    dt = time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"carnav {' '.join(args)} failed: {proc.stderr[-2000:]}")
-    return dt
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
 
 
-def median_wall_seconds(
-    args: Sequence[str], repeats: int, env: dict[str, str] | None = None
-) -> float:
-    """Median of ``repeats`` :func:`wall_seconds`."""
-    return statistics.median(wall_seconds(args, env) for _ in range(repeats))
-
-
-def cold_rollout_seconds(repeats: int = 1) -> float:
-    """Median wall time [s] of the rollout with an empty numba cache (a fresh one each run)."""
-    times = []
+def median_run(args: Sequence[str], repeats: int, cold: bool = False) -> tuple[float, float]:
+    """Median ``(wall, cpu)`` of ``repeats`` runs; ``cold``: each with a fresh numba cache."""
+    runs = []
     for _ in range(repeats):
-        cache = tempfile.mkdtemp(prefix="carnav-numba-cold-")
+        cache = tempfile.mkdtemp(prefix="carnav-numba-cold-") if cold else None
         try:
-            times.append(wall_seconds(ROLLOUT, {"NUMBA_CACHE_DIR": cache}))
+            runs.append(timed_run(args, {"NUMBA_CACHE_DIR": cache} if cache else None))
         finally:
-            shutil.rmtree(cache, ignore_errors=True)
-    return statistics.median(times)
+            if cache:
+                shutil.rmtree(cache, ignore_errors=True)
+    return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
 
 
 def bench(quick: bool) -> list[tuple[str, float, str]]:
     """Rows for ``carnav bench``: ``--help``, a warm and a cold one-episode rollout."""
-    wall_seconds(ROLLOUT)  # fills the numba cache (and the OS file cache) for the warm runs
+    timed_run(ROLLOUT)  # fills the numba cache (and the OS file cache) for the warm runs
+    help_wall, _ = median_run(["--help"], 3 if quick else 7)
+    warm_wall, warm_cpu = median_run(ROLLOUT, 1 if quick else 3)
+    cold_wall, cold_cpu = median_run(ROLLOUT, 1 if quick else 2, cold=True)
     return [
-        ("carnav --help (wall, median)", median_wall_seconds(["--help"], 3 if quick else 7), "s"),
-        (
-            "carnav rollout --scenario paper, 1 episode, warm (wall)",
-            median_wall_seconds(ROLLOUT, 1 if quick else 3),
-            "s",
-        ),
-        (
-            "same, cold: empty NUMBA_CACHE_DIR (wall)",
-            cold_rollout_seconds(1 if quick else 2),
-            "s",
-        ),
+        ("carnav --help (wall)", help_wall, "s"),
+        ("rollout paper, 1 episode, warm numba cache (wall)", warm_wall, "s"),
+        ("rollout paper, 1 episode, warm numba cache (CPU)", warm_cpu, "s"),
+        ("same, cold: empty NUMBA_CACHE_DIR (wall)", cold_wall, "s"),
+        ("same, cold: empty NUMBA_CACHE_DIR (CPU)", cold_cpu, "s"),
     ]
