@@ -26,6 +26,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "benchmarks.speed.recorder_bench",
     "benchmarks.speed.perception_bench",
     "benchmarks.speed.hw",
+    "benchmarks.speed.codec",
     "benchmarks.speed.peers",
 )
 """Modules whose ``bench(quick)`` rows ``carnav bench`` prints, in order."""
