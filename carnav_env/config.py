@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar
@@ -314,6 +315,33 @@ class RewardConfig:
 
 
 @dataclass(frozen=True)
+class MapObservationConfig:
+    """The optional ``map`` / ``map_pose`` observation keys (:mod:`carnav_env.observation`).
+
+    A world-aligned window of the global occupancy grid (the ``seen`` byte map,
+    ALGORITHMS §2.3) around the *estimated* car position, for planners and CNN
+    policies; :meth:`carnav_env.grid.OccupancyGrid.window` reads it.
+    """
+
+    size: int = 128
+    """Side M of the window [cells] (one grid cell per pixel: 64 m at 0.5 m cells)."""
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        check(
+            isinstance(self.size, int) and 36 <= self.size <= MAX_MAP_SIZE,
+            o,
+            "size",
+            self.size,
+            f"must be an integer in [36, {MAX_MAP_SIZE}] (36: SB3's minimum image size)",
+        )
+
+
+MAX_MAP_SIZE = 2048
+"""Largest ``map`` window side accepted [cells] (4 MB per observation)."""
+
+
+@dataclass(frozen=True)
 class CarNavConfig:
     """Everything that configures ``CarNav-v0`` besides the scenario name."""
 
@@ -335,6 +363,9 @@ class CarNavConfig:
     """End the episode when the goal is reached; False lets it run on (to follow a
     moving target), ``goal_reached`` and the ``goal`` reward then hold on every step
     within ``goal_tolerance``."""
+    map: MapObservationConfig | None = None
+    """Add the ``map`` and ``map_pose`` observation keys (None: off, the four-key
+    observation of every existing episode)."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -348,6 +379,13 @@ class CarNavConfig:
         ):
             value = getattr(self, name)
             check(isinstance(value, cls), o, name, value, f"must be a {cls.__name__}")
+        check(
+            self.map is None or isinstance(self.map, MapObservationConfig),
+            o,
+            "map",
+            self.map,
+            "must be None or a MapObservationConfig",
+        )
         positive(o, physics_hz=self.physics_hz, decision_hz=self.decision_hz)
         ratio = self.physics_hz / self.decision_hz
         check(
@@ -389,6 +427,15 @@ class CarNavConfig:
         return 1.0 / self.physics_hz
 
 
+def _optional_dataclass(cls: type, name: str) -> type | None:
+    # The dataclass X of a field annotated ``X | None`` (a section that is off by default).
+    tp = typing.get_type_hints(cls)[name]
+    args = [a for a in typing.get_args(tp) if a is not type(None)]
+    if len(args) == 1 and dataclasses.is_dataclass(args[0]):
+        return args[0]
+    return None
+
+
 def from_dict(cls: type[T], data: dict[str, Any]) -> T:
     """Build a (nested) config dataclass from a plain dict, rejecting unknown keys.
 
@@ -405,6 +452,8 @@ def from_dict(cls: type[T], data: dict[str, Any]) -> T:
         default = fields[key].default_factory  # type: ignore[misc]
         if isinstance(value, dict) and default is not dataclasses.MISSING:
             sub = type(default())
+            kwargs[key] = from_dict(sub, value)
+        elif isinstance(value, dict) and (sub := _optional_dataclass(cls, key)) is not None:
             kwargs[key] = from_dict(sub, value)
         elif isinstance(value, list):
             kwargs[key] = tuple(value)

@@ -25,6 +25,23 @@ The observation is a ``gymnasium.spaces.Dict`` with four keys:
     ``goal_vx``/``goal_vy`` for the target), a ``radius`` that covers the seen outline
     [m], and ``valid`` (1 for a confirmed track, 0 for an empty row, whose other
     entries are 0). Built from the same scans as ``grid``, never from ground truth.
+
+Two more keys when :attr:`CarNavConfig.map <carnav_env.config.CarNavConfig.map>` is set
+(:class:`~carnav_env.config.MapObservationConfig`, off by default), for planners and
+CNN policies:
+
+``map``
+    uint8 ``(1, M, M)`` world-aligned window of the global grid
+    (:meth:`carnav_env.grid.OccupancyGrid.window`): round(255 · P) under the ``seen``
+    normalisation (0 where never seen and outside the global grid), row = +y (north),
+    column = +x (east), one grid cell per pixel. Its lower-left corner is the
+    grid-lattice corner M/2 cells left of and below the cell of the *estimated* car
+    centre.
+``map_pose``
+    float32 ``(x, y, θ)``: the *estimated* pose (GNSS + IMU, as in ``state``) with x,
+    y relative to the window's lower-left corner [m] (pixel ``(r, q)`` covers
+    ``x ∈ [q·cell, (q+1)·cell)``, ``y ∈ [r·cell, (r+1)·cell)``) and θ the heading
+    from +x, counter-clockwise [rad].
 """
 
 from __future__ import annotations
@@ -139,21 +156,36 @@ def state_bounds(config: CarNavConfig) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
+MAX_MAP_HEADING = 4.0
+"""Bound of ``map_pose``'s θ [rad] (the estimate is wrapped to [−π, π])."""
+
+
+def map_pose_bounds(config: CarNavConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``(3,)`` of ``map_pose``: x, y within the window's extent, |θ| ≤ 4."""
+    if config.map is None:
+        raise ValueError("config.map is None: the observation has no map keys")
+    extent = config.map.size * config.grid.cell
+    low = np.array([0.0, 0.0, -MAX_MAP_HEADING], dtype=np.float32)
+    high = np.array([extent, extent, MAX_MAP_HEADING], dtype=np.float32)
+    return low, high
+
+
 def observation_space(config: CarNavConfig) -> spaces.Dict:
-    """The Dict observation space for a given config."""
+    """The Dict observation space for a given config (``map`` keys if ``config.map``)."""
     s = config.grid.crop_size
     low, high = state_bounds(config)
     obs_low, obs_high = obstacle_bounds()
-    return spaces.Dict(
-        {
-            "scan": spaces.Box(
-                0.0, config.lidar.max_range, (config.lidar.n_beams,), dtype=np.float32
-            ),
-            "grid": spaces.Box(0, 255, (1, s, s), dtype=np.uint8),
-            "state": spaces.Box(low, high, dtype=np.float32),
-            "obstacles": spaces.Box(obs_low, obs_high, dtype=np.float32),
-        }
-    )
+    keys = {
+        "scan": spaces.Box(0.0, config.lidar.max_range, (config.lidar.n_beams,), dtype=np.float32),
+        "grid": spaces.Box(0, 255, (1, s, s), dtype=np.uint8),
+        "state": spaces.Box(low, high, dtype=np.float32),
+        "obstacles": spaces.Box(obs_low, obs_high, dtype=np.float32),
+    }
+    if config.map is not None:
+        m = config.map.size
+        keys["map"] = spaces.Box(0, 255, (1, m, m), dtype=np.uint8)
+        keys["map_pose"] = spaces.Box(*map_pose_bounds(config), dtype=np.float32)
+    return spaces.Dict(keys)
 
 
 def make_state(

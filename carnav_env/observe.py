@@ -11,7 +11,8 @@ sees the same thing in simulation and on the vehicle.
 
 The target is an argument of every call, not of the builder, so a mission can move
 it from waypoint to waypoint; new observation keys go into :meth:`ObservationBuilder.observe`
-(and :func:`carnav_env.observation.observation_space`), where both callers get them.
+(and :func:`carnav_env.observation.observation_space`), where both callers get them:
+so the optional ``map`` / ``map_pose`` keys (``config.map``, :func:`map_observation`).
 """
 
 from __future__ import annotations
@@ -20,9 +21,29 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from carnav_env.config import CarNavConfig
+from carnav_env.grid import OccupancyGrid
 from carnav_env.observation import assemble_observation, state_bounds
 from carnav_env.perception import GridSpec, PerceptionPipeline, PerceptionResult
 from carnav_env.sensors import Attitude, GnssFix
+
+
+def map_observation(
+    grid: OccupancyGrid, pose: ArrayLike, size: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The ``map`` and ``map_pose`` observation entries (:mod:`carnav_env.observation`).
+
+    Args:
+        grid: The global occupancy grid.
+        pose: The estimated car-centre pose (x, y, θ) [m, m, rad].
+        size: Side M of the window [cells].
+
+    Returns:
+        ``(map, map_pose)``: fresh uint8 ``(1, M, M)`` and float32 ``(3,)`` arrays.
+    """
+    window = np.empty((1, size, size), dtype=np.uint8)
+    win = grid.window(pose, size, out=window[0])
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64)[:3])
+    return window, np.array([x - win.x0, y - win.y0, th], dtype=np.float32)
 
 
 class ObservationBuilder:
@@ -99,4 +120,7 @@ class ObservationBuilder:
             target_velocity,
             result.obstacles,
         )
+        if self.config.map is not None:
+            grid = self.perception.grid
+            obs["map"], obs["map_pose"] = map_observation(grid, result.pose, self.config.map.size)
         return obs, result

@@ -11,6 +11,7 @@ two policies' actions equal, and the command the adapter writes must be the env'
 decoding of that action.
 """
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -20,7 +21,13 @@ import pytest
 import carnav_env  # noqa: F401 - registers CarNav-v0
 from carnav_env import sensors
 from carnav_env.action import decode_action
-from carnav_env.config import CarNavConfig, GnssConfig, ImuConfig, LidarConfig
+from carnav_env.config import (
+    CarNavConfig,
+    GnssConfig,
+    ImuConfig,
+    LidarConfig,
+    MapObservationConfig,
+)
 from carnav_env.sensors import Attitude, GnssFix
 from controllers import make_policy
 from hw.adapter import RealTimeAdapter, SensorHub
@@ -44,6 +51,8 @@ NOISY = CarNavConfig(
     gnss=GnssConfig(noise_std=0.05),
     imu=ImuConfig(noise_std=0.01, yaw_bias=0.02),
 )
+NOISY_MAP = dataclasses.replace(NOISY, map=MapObservationConfig(size=128))
+"""The same with the optional ``map`` / ``map_pose`` observation keys."""
 MIN_TICKS = 300
 
 
@@ -159,31 +168,32 @@ def devices():
         receiver.close()
 
 
-def test_env_and_adapter_agree_bit_for_bit_on_the_same_bytes(devices, monkeypatch):
-    wire = Wire(NOISY, *devices)
+@pytest.mark.parametrize("config", [NOISY, NOISY_MAP], ids=["default", "map"])
+def test_env_and_adapter_agree_bit_for_bit_on_the_same_bytes(devices, monkeypatch, config):
+    wire = Wire(config, *devices)
     monkeypatch.setattr(sensors, "lidar_scan", wire.scan)
     monkeypatch.setattr(sensors, "gnss_fix", wire.fix)
     monkeypatch.setattr(sensors, "imu_attitude", wire.attitude)
 
-    env = gym.make("CarNav-v0", scenario="paper", config=NOISY)
+    env = gym.make("CarNav-v0", scenario="paper", config=config)
     obs, info = env.reset(seed=3)
     layout = env.unwrapped.layout
     # resume_ticks=1: armed on tick 0, driving from tick 1, as the env does from its first step.
     cfg = HwConfig(
-        env=NOISY, target=layout.target, bounds=layout.bounds, safety=SafetyConfig(resume_ticks=1)
+        env=config, target=layout.target, bounds=layout.bounds, safety=SafetyConfig(resume_ticks=1)
     )
     clock = ManualClock()
     lms = Lms5xxDriver(ScannerLink(host="127.0.0.1"), clock)
     gx, nmea = Gx345Driver(SerialLink(), clock), NmeaGnssDriver(SerialLink(), clock)
     feed = {"scan": lms.feed, "imu": gx.feed, "gnss": nmea.feed}
     backend = EncoderEcho(cfg, clock)
-    hw_policy = Recording(make_policy("potential-field", NOISY))
+    hw_policy = Recording(make_policy("potential-field", config))
     adapter = RealTimeAdapter(
         cfg, hw_policy, SensorHub(lms.scans, gx.imu, nmea.fix), backend, clock
     )
     adapter.fsm.start()
-    env_policy = make_policy("potential-field", NOISY)
-    veh, dt = NOISY.vehicle, NOISY.dt
+    env_policy = make_policy("potential-field", config)
+    veh, dt = config.vehicle, config.dt
 
     fed = dict.fromkeys(feed, 0)
 
@@ -227,3 +237,7 @@ def test_env_and_adapter_agree_bit_for_bit_on_the_same_bytes(devices, monkeypatc
     assert info["goal_reached"] or rec.goal_reached
     assert pose_error > 0.05
     assert lms.stats.bad_scans == 0 and lms.stats.scans == fed["scan"]
+    # With the map keys on, the compared windows held what the laser mapped.
+    assert ("map" in obs) == (config.map is not None)
+    if config.map is not None:
+        assert np.count_nonzero(obs["map"]) > 8 and 0.0 < obs["map_pose"][0] < 64.0
