@@ -57,6 +57,10 @@ grows with the tiles the laser reaches, about 21 kB per 32 × 32-cell tile)."""
 BYTES_PER_TILE = TILE_CELLS * (4 * 4 + 4 + 1)
 """Storage of one tile: four int32 counts, a float32 log-odds and a byte per cell."""
 
+_FARTHEST_CELL = float(1 << 40)
+# A window centre farther than this from the grid [cells] is an error (the cell index
+# must stay an exact integer).
+
 DENSE_TILES = 256
 """Extents of at most this many tiles (about 5.4 MB) get storage for every tile at once."""
 
@@ -523,8 +527,10 @@ class OccupancyGrid:
             out: Optional ``(size, size)`` uint8 buffer to fill (else a fresh array).
         """
         x, y = (float(v) for v in np.asarray(centre, dtype=np.float64)[:2])
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f"centre={centre!r} must be finite")
+        spec = self.spec
+        far = max(abs(x - spec.x_min), abs(y - spec.y_min)) / spec.cell
+        if not far < _FARTHEST_CELL:  # also NaN and inf
+            raise ValueError(f"centre={centre!r} must be finite and within 2**40 cells of the grid")
         if not (isinstance(size, (int, np.integer)) and size >= 1):
             raise ValueError(f"size={size!r} must be an integer >= 1")
         if out is None:

@@ -148,9 +148,10 @@ def _dda_axis(g0, dg, i0):
 def _seen_byte(cf, b, min_seen, min_returns):
     # round(255·P) of the cell whose counts start at cf[b], P = hits/seen under the
     # ``seen`` normalisation (exactly as OccupancyGrid.probability, then as the crop).
-    n = cf[b + 1]
-    if n >= min_seen and cf[b + 2] >= min_returns:
-        return np.uint8(np.rint(255.0 * np.float64(np.float32(cf[b] / n))))
+    u = np.uint64(b)  # unsigned indices: no negative-index wrap test (see integrate_scan)
+    n = cf[u + np.uint64(1)]
+    if n >= min_seen and cf[u + np.uint64(2)] >= min_returns:
+        return np.uint8(np.rint(255.0 * np.float64(np.float32(cf[u] / n))))
     return np.uint8(0)
 
 
@@ -158,8 +159,8 @@ def _seen_byte(cf, b, min_seen, min_returns):
 def _tile_base(tile_index, tiles, capacity, ix, iy):
     # First slot of the tile holding cell (ix, iy) (inside the extent), giving the
     # tile storage from the pool on its first write; −1 when the pool is full.
-    tx = ix >> TILE_SHIFT
-    ty = iy >> TILE_SHIFT
+    tx = np.uint64(ix >> TILE_SHIFT)
+    ty = np.uint64(iy >> TILE_SHIFT)
     t = tile_index[ty, tx]
     if t < 0:
         if tiles[0] >= capacity:
@@ -205,6 +206,8 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         pool (:meth:`carnav_env.grid.OccupancyGrid.ensure_capacity`) before the next scan.
     """
     tile_index, cf, lf, pf, scans, tiles, params = state
+    # Slots are indexed as unsigned integers: numba then drops the negative-index
+    # wrap test of every access, which pays for the tile bookkeeping.
     scans[0] += 1
     scan = scans[0]
     capacity = lf.shape[0] // TILE_CELLS
@@ -241,13 +244,13 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         base = _tile_base(tile_index, tiles, capacity, ix, iy)
         if base < 0:
             continue
-        j = base + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK)
-        b = 4 * j
-        cf[b + 2] += 1
-        if cf[b + 3] != hit_mark:
-            cf[b + 3] = hit_mark
+        j = np.uint64(base + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK))
+        b = np.uint64(4) * j
+        cf[b + np.uint64(2)] += 1
+        if cf[b + np.uint64(3)] != hit_mark:
+            cf[b + np.uint64(3)] = hit_mark
             cf[b] += 1
-            cf[b + 1] += 1
+            cf[b + np.uint64(1)] += 1
             v = lf[j] + l_occ
             lf[j] = v if v < l_clip else l_clip
         pf[j] = _seen_byte(cf, b, min_seen, min_returns)
@@ -346,11 +349,11 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                 if base < 0:
                     base = _tile_base(tile_index, tiles, capacity, ix, iy)
                 if base >= 0:
-                    j = base + lo
-                    b = 4 * j
-                    if cf[b + 3] < free_mark:  # not yet hit or traversed in this scan
-                        cf[b + 3] = free_mark
-                        cf[b + 1] += 1
+                    j = np.uint64(base + lo)
+                    b = np.uint64(4) * j
+                    if cf[b + np.uint64(3)] < free_mark:  # not yet hit or traversed in this scan
+                        cf[b + np.uint64(3)] = free_mark
+                        cf[b + np.uint64(1)] += 1
                         v = lf[j] + l_free
                         lf[j] = v if v > -l_clip else -l_clip
                         if cf[b] > 0:
@@ -490,10 +493,10 @@ def _gather_seen(tile_index, p8, x_min, y_min, cell, nx, ny, x, y, c, s, x0, y0,
             for q in range(cols):
                 ix = int((bx + c * cell * q) * inv)
                 iy = int((by + s * cell * q) * inv)
-                t = tile_index[iy >> TILE_SHIFT, ix >> TILE_SHIFT]
+                t = tile_index[np.uint64(iy >> TILE_SHIFT), np.uint64(ix >> TILE_SHIFT)]
                 v = np.uint8(0)
                 if t >= 0:
-                    v = p8[t * TILE_CELLS + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK)]
+                    v = p8[np.uint64(t * TILE_CELLS + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK))]
                 of[o + q] = v
         else:
             for q in range(cols):

@@ -148,5 +148,6 @@ def test_window_reads_the_seen_bytes_at_any_centre(placement):
         grid.window((0.0, 0.0), 64, out=np.zeros((64, 32), dtype=np.uint8))
     with pytest.raises(ValueError, match="size"):
         grid.window((0.0, 0.0), 0)
-    with pytest.raises(ValueError, match="centre"):
-        grid.window((np.nan, 0.0), 8)
+    for bad in ((np.nan, 0.0), (0.0, np.inf), (1e300, 0.0)):
+        with pytest.raises(ValueError, match="centre"):
+            grid.window(bad, 8)
