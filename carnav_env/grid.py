@@ -42,10 +42,9 @@ from carnav_env.grid_kernels import (
     dense_field,
     integrate_scan,
     read_crop,
-    read_window,
+    read_window_at,
     sample_map,
     tiles_for,
-    window_origin,
 )
 from carnav_env.types import ScanPoints
 from carnav_env.validate import check, finite, positive
@@ -526,7 +525,7 @@ class OccupancyGrid:
             size: Side M [cells], >= 1.
             out: Optional ``(size, size)`` uint8 buffer to fill (else a fresh array).
         """
-        x, y = (float(v) for v in np.asarray(centre, dtype=np.float64)[:2])
+        x, y = float(centre[0]), float(centre[1])  # type: ignore[index]
         spec = self.spec
         far = max(abs(x - spec.x_min), abs(y - spec.y_min)) / spec.cell
         if not far < _FARTHEST_CELL:  # also NaN and inf
@@ -537,8 +536,7 @@ class OccupancyGrid:
             out = np.empty((size, size), dtype=np.uint8)
         elif out.shape != (size, size) or out.dtype != np.uint8 or not out.flags.c_contiguous:
             raise ValueError(f"out must be a C-contiguous ({size}, {size}) uint8 array")
-        ix0, iy0, x0, y0 = window_origin(self._args, x, y, int(size))
-        read_window(self._args, ix0, iy0, out)
+        ix0, iy0, x0, y0 = read_window_at(self._args, x, y, out)
         return MapWindow(out, x0, y0, self.spec.cell, ix0, iy0)
 
     def local_view(self, pose: ArrayLike, normalisation: str | None = None) -> NDArray[np.float32]:

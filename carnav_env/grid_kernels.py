@@ -603,6 +603,18 @@ def read_window(state, ix0, iy0, out):
 
 
 @numba.njit(cache=True, nogil=True)
+def read_window_at(state, x, y, out):
+    """:func:`window_origin` then :func:`read_window` in one call, ``out`` ``(M, M)``.
+
+    Returns:
+        ``(ix0, iy0, x0, y0)`` of :func:`window_origin` for ``size = M``.
+    """
+    ix0, iy0, x0, y0 = window_origin(state, x, y, out.shape[0])
+    read_window(state, ix0, iy0, out)
+    return ix0, iy0, x0, y0
+
+
+@numba.njit(cache=True, nogil=True)
 def dense_field(state, field, out):
     """One per-cell field over the whole extent into ``out`` ``(ny, nx)`` (C-contiguous).
 
@@ -648,5 +660,6 @@ __all__ = [
     "read_crop",
     "window_origin",
     "read_window",
+    "read_window_at",
     "dense_field",
 ]

@@ -41,8 +41,8 @@ def map_observation(
         ``(map, map_pose)``: fresh uint8 ``(1, M, M)`` and float32 ``(3,)`` arrays.
     """
     window = np.empty((1, size, size), dtype=np.uint8)
-    win = grid.window(pose, size, out=window[0])
-    x, y, th = (float(v) for v in np.asarray(pose, dtype=np.float64)[:3])
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])  # type: ignore[index]
+    win = grid.window((x, y), size, out=window[0])
     return window, np.array([x - win.x0, y - win.y0, th], dtype=np.float32)
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import statistics
 import subprocess
 import sys
 import time
@@ -23,7 +24,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from carnav_env.config import CarNavConfig, LidarConfig
+from carnav_env.config import CarNavConfig, LidarConfig, MapObservationConfig
 from carnav_env.grid_kernels import read_window, window_origin
 from carnav_env.perception import (
     GridSpec,
@@ -166,6 +167,7 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
     )
     rows.append(_tracker_row(n))
     rows.extend(tiled_map_rows(quick))
+    rows.extend(map_observation_rows(quick))
     plane = tangent_plane(cfg.gnss)
     rows.append(
         (
@@ -347,3 +349,51 @@ def tiled_map_rows(quick: bool) -> list[tuple[str, float, str]]:
         )
     )
     return rows
+
+
+# ------------------------------------------------------- the map observation (issues 14/16)
+def map_observation_rows(quick: bool, size: int = 128) -> list[tuple[str, float, str]]:
+    """Env steps/s on ``paper`` with the ``map`` / ``map_pose`` keys off and on (A/B).
+
+    Two ``gym.make`` envs, the same seeded random actions (auto-reset on episode end),
+    timed in alternating blocks; the figures are the median block rates and the ratio
+    of the medians (target ≥ 0.9).
+    """
+    import gymnasium as gym
+
+    import carnav_env  # noqa: F401 - registers CarNav-v0
+
+    steps, blocks = (2000, 4) if quick else (10_000, 10)
+    configs = {"off": CarNavConfig(), "on": CarNavConfig(map=MapObservationConfig(size=size))}
+    envs = {k: gym.make("CarNav-v0", scenario="paper", config=c) for k, c in configs.items()}
+    actions = np.random.default_rng(0).uniform(-1, 1, (4096, 2)).astype(np.float32)
+    state = dict.fromkeys(envs, 0)
+
+    def run(key: str, n: int) -> float:
+        env, i = envs[key], state[key]
+        t0 = time.perf_counter()
+        for _ in range(n):
+            _, _, term, trunc, _ = env.step(actions[i & 4095])
+            i += 1
+            if term or trunc:
+                env.reset()
+        state[key] = i
+        return n / (time.perf_counter() - t0)
+
+    for env in envs.values():
+        env.reset(seed=0)
+    for key in envs:
+        run(key, 200)  # warm-up (numba dispatch, caches)
+    rates: dict[str, list[float]] = {k: [] for k in envs}
+    per = steps // blocks
+    for b in range(blocks):
+        for key in envs if b % 2 == 0 else reversed(list(envs)):
+            rates[key].append(run(key, per))
+    for env in envs.values():
+        env.close()
+    off, on = statistics.median(rates["off"]), statistics.median(rates["on"])
+    return [
+        ("env steps/s, paper, map obs off (same run as the next row)", off, "steps/s"),
+        (f"env steps/s, paper, map obs on ({size}x{size} window + pose)", on, "steps/s"),
+        ("env steps/s ratio, map obs on / off (target >= 0.9)", on / off, "x"),
+    ]
