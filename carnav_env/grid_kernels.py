@@ -578,28 +578,38 @@ def read_window(state, ix0, iy0, out):
     rows = out.shape[0]
     cols = out.shape[1]
     of = out.reshape(rows * cols)
-    of[:] = 0
     # The window's rows and columns inside the extent: [r_lo, r_hi) × [q_lo, q_hi).
     q_lo = min(max(-ix0, 0), cols)
     q_hi = max(min(nx - ix0, cols), q_lo)
     r_lo = min(max(-iy0, 0), rows)
     r_hi = max(min(ny - iy0, rows), r_lo)
     if q_lo >= q_hi:
-        return
-    for r in range(r_lo, r_hi):
-        iy = iy0 + r
+        r_hi = r_lo
+    # Unsigned indices below: no negative-index wrap test, so the copies vectorise.
+    for r in range(rows):
         o = r * cols
+        if r < r_lo or r >= r_hi:
+            for q in range(cols):
+                of[np.uint64(o + q)] = 0
+            continue
+        for q in range(q_lo):
+            of[np.uint64(o + q)] = 0
+        for q in range(q_hi, cols):
+            of[np.uint64(o + q)] = 0
+        iy = iy0 + r
         ty = iy >> TILE_SHIFT
         row_off = (iy & _MASK) << TILE_SHIFT
         for tx in range((ix0 + q_lo) >> TILE_SHIFT, ((ix0 + q_hi - 1) >> TILE_SHIFT) + 1):
-            t = tile_index[ty, tx]
+            t = tile_index[np.uint64(ty), np.uint64(tx)]
+            qa = max(q_lo, (tx << TILE_SHIFT) - ix0)
+            qb = min(q_hi, ((tx + 1) << TILE_SHIFT) - ix0)
             if t >= 0:  # copy this tile's part of the row
-                qa = max(q_lo, (tx << TILE_SHIFT) - ix0)
-                qb = min(q_hi, ((tx + 1) << TILE_SHIFT) - ix0)
                 src = t * TILE_CELLS + row_off + ix0 - (tx << TILE_SHIFT)
                 for q in range(qa, qb):
-                    # Unsigned indices: no negative-index wrap test, so the copy vectorises.
                     of[np.uint64(o + q)] = p8[np.uint64(src + q)]
+            else:  # a tile never written: unknown
+                for q in range(qa, qb):
+                    of[np.uint64(o + q)] = 0
 
 
 @numba.njit(cache=True, nogil=True)

@@ -356,44 +356,59 @@ def map_observation_rows(quick: bool, size: int = 128) -> list[tuple[str, float,
     """Env steps/s on ``paper`` with the ``map`` / ``map_pose`` keys off and on (A/B).
 
     Two ``gym.make`` envs, the same seeded random actions (auto-reset on episode end),
-    timed in alternating blocks; the figures are the median block rates and the ratio
-    of the medians (target ≥ 0.9).
+    timed in alternating blocks; the figures are median block rates by wall time and by
+    process CPU time (on a shared machine the CPU time is what one step costs; wall
+    time also counts the waits for a core), and the ratio of the CPU medians (target
+    ≥ 0.9).
     """
     import gymnasium as gym
 
     import carnav_env  # noqa: F401 - registers CarNav-v0
 
-    steps, blocks = (2000, 4) if quick else (10_000, 10)
+    steps, blocks = (2000, 4) if quick else (12_000, 12)
     configs = {"off": CarNavConfig(), "on": CarNavConfig(map=MapObservationConfig(size=size))}
     envs = {k: gym.make("CarNav-v0", scenario="paper", config=c) for k, c in configs.items()}
     actions = np.random.default_rng(0).uniform(-1, 1, (4096, 2)).astype(np.float32)
     state = dict.fromkeys(envs, 0)
 
-    def run(key: str, n: int) -> float:
+    def run(key: str, n: int) -> tuple[float, float]:
         env, i = envs[key], state[key]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             _, _, term, trunc, _ = env.step(actions[i & 4095])
             i += 1
             if term or trunc:
                 env.reset()
         state[key] = i
-        return n / (time.perf_counter() - t0)
+        return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
     for env in envs.values():
         env.reset(seed=0)
     for key in envs:
         run(key, 200)  # warm-up (numba dispatch, caches)
-    rates: dict[str, list[float]] = {k: [] for k in envs}
+    wall: dict[str, list[float]] = {k: [] for k in envs}
+    cpu: dict[str, list[float]] = {k: [] for k in envs}
     per = steps // blocks
     for b in range(blocks):
         for key in envs if b % 2 == 0 else reversed(list(envs)):
-            rates[key].append(run(key, per))
+            w, c = run(key, per)
+            wall[key].append(w)
+            cpu[key].append(c)
     for env in envs.values():
         env.close()
-    off, on = statistics.median(rates["off"]), statistics.median(rates["on"])
+    med = {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in envs}
     return [
-        ("env steps/s, paper, map obs off (same run as the next row)", off, "steps/s"),
-        (f"env steps/s, paper, map obs on ({size}x{size} window + pose)", on, "steps/s"),
-        ("env steps/s ratio, map obs on / off (target >= 0.9)", on / off, "x"),
+        (
+            "env steps/s, paper, map obs off (wall; same run as the next rows)",
+            med["off"][0],
+            "steps/s",
+        ),
+        (f"env steps/s, paper, map obs on {size}x{size} (wall)", med["on"][0], "steps/s"),
+        ("env steps/s, paper, map obs off (CPU time)", med["off"][1], "steps/s"),
+        (f"env steps/s, paper, map obs on {size}x{size} (CPU time)", med["on"][1], "steps/s"),
+        (
+            "env steps/s ratio, map obs on / off, CPU time (target >= 0.9)",
+            med["on"][1] / med["off"][1],
+            "x",
+        ),
     ]
