@@ -272,6 +272,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
     g_hi_y = y_max - 1e-6
     inner_start = abs(qx0) < fx and abs(qy0) < fy and g_lo_x < ox < g_hi_x and g_lo_y < oy < g_hi_y
     n_pts = pts.shape[0]
+    start_base = -1
     for k in range(n_pts + free.shape[0]):
         is_hit = k < n_pts
         if is_hit:
@@ -335,7 +336,10 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         ly = iy & _MASK
         lo = (ly << TILE_SHIFT) + lx
         row = sy * TILE
-        base = -1
+        # A beam clipped nowhere near its start begins in the scanner's cell: that
+        # tile's first slot is looked up once per scan (start_base), not per beam.
+        from_scanner = t0 <= 0.0
+        base = start_base if from_scanner else -1
         for _ in range(nsteps + 1):
             u_out = tmx if tmx < tmy else tmy
             if (
@@ -348,6 +352,8 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
             ):
                 if base < 0:
                     base = _tile_base(tile_index, tiles, capacity, ix, iy)
+                    if from_scanner:
+                        start_base = base
                 if base >= 0:
                     j = np.uint64(base + lo)
                     b = np.uint64(4) * j
@@ -367,6 +373,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                     lx &= _MASK
                     lo = (ly << TILE_SHIFT) + lx
                     base = -1
+                    from_scanner = False
                 else:
                     lo += sx
             else:
@@ -377,6 +384,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                     ly &= _MASK
                     lo = (ly << TILE_SHIFT) + lx
                     base = -1
+                    from_scanner = False
                 else:
                     lo += row
     total = tile_index.shape[0] * tile_index.shape[1]
