@@ -202,8 +202,9 @@ def test_bad_policy_output_stops_in_the_same_tick_and_latches_fault(mode):
 
 
 def test_free_running_deadline_loop_on_a_scaled_clock():
-    # Real threads and sleeps: 3 s of emulated time at 5x. Lenient bounds (shared CI cores).
-    clock = ScaledClock(5.0)
+    # Real threads and sleeps: 3 s of emulated time at 2x (at 5x a tick's wall budget of
+    # 10 ms was missed on a loaded 2-core machine). Lenient bounds (shared CI cores).
+    clock = ScaledClock(2.0)
     with emulated(clock=clock) as (adapter, veh):
         res = run_free(adapter, veh, max_time=3.0)
         ticks = res.records
