@@ -1,4 +1,4 @@
-"""``carnav detection``: reproduce the paper's obstacle-detection results (ALGORITHMS §5.2–5.3).
+"""``carnav detection``: the paper's obstacle-detection results (docs/ALGORITHMS.md §5.2–5.3).
 
 Figs. 6–7 (§5.2): the ``paper-detection`` layout (a disc of radius 4 at (45, 60), a
 6 × 4 box with its corner at (60, 38)); the robot drives along y = 50 heading east
@@ -14,7 +14,7 @@ the cart moves along y = 0 from x = 0 to 6 m in 0.5 m steps, stopping short of t
 
 Thresholds: with only eight poses 10 m apart, each cell is in the 30 m window for
 at most three scans and in the forward field of view for one or two, so the default
-evidence rule of ALGORITHMS §2.3 (``seen ≥ N_min = 3`` scans) can never be met. The
+evidence rule of docs/ALGORITHMS.md §2.3 (``seen ≥ N_min = 3`` scans) can never be met. The
 runs therefore require evidence in *returns* instead (``min_seen = 1``,
 ``min_returns = 2``: the paper's per-return occurrence count): a cell hit by a
 single spurious return has P = 0 by construction, while a boundary cell hit by two
@@ -290,7 +290,7 @@ def plot_experiment(run: DetectionRun, path: Path) -> None:
     clusters = grid.clusters()
     for c in clusters:
         axes[1, 1].plot(*c.centroid, "r+", ms=10)
-    fig.suptitle("Box detection (ALGORITHMS §5.3, paper Fig. 10)")
+    fig.suptitle("Box detection (docs/ALGORITHMS.md §5.3, paper Fig. 10)")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

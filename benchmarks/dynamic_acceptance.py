@@ -1,4 +1,4 @@
-"""Issue 8's acceptance runs: the reference policy with and without velocity terms.
+"""Dynamic-world acceptance runs: the reference policy with and without velocity terms.
 
 * :func:`crossing_acceptance` — ``crossing`` (a car-sized box crossing the straight
   route at constant speed, timed to hit a car driving straight) on ≥ 50 seeded layouts,
@@ -9,7 +9,7 @@
   while following it.
 
 Run ``python -m benchmarks.dynamic_acceptance [N]`` for the tables (about 1 s of wall
-time per episode on these machines). The velocity terms are those of ALGORITHMS §3.1
+time per episode on these machines). The velocity terms are those of docs/ALGORITHMS.md §3.1
 (``v_RO = (v − v_obs)ᵀ n_RO``, v_tar in the attraction), v_obs from the perception's
 obstacle tracker (:class:`carnav_env.perception.ObstacleTracker`).
 """
@@ -45,7 +45,7 @@ def crossing_acceptance(
     scenario_options: dict[str, Any] | None = None,
     variants: Sequence[str] = tuple(DYNAMIC_VARIANTS),
 ) -> list[dict[str, Any]]:
-    """Issue 8's acceptance run: the reference policy with and without velocity terms.
+    """Dynamic-world acceptance run: the reference policy with and without velocity terms.
 
     Every variant of :data:`DYNAMIC_VARIANTS` drives the same ``n_layouts`` seeded
     ``crossing`` layouts (reset seeds ``seed …``) on ``CarNav-v0``.
@@ -102,7 +102,7 @@ def crossing_acceptance(
 def moving_target_following(
     n_layouts: int = 20, seed: int = 0, variant: str = "velocities", follow_time: float = 10.0
 ) -> dict[str, float]:
-    """Reaching and following a moving target (``moving-target``, 0.5 m/s; issue 8).
+    """Reaching and following a moving target (``moving-target``, 0.5 m/s).
 
     The episodes run the full 60 s with ``terminate_on_goal=False``; after the first
     time the car centre is within ``goal_tolerance`` of the target, the distance to the

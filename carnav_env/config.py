@@ -24,7 +24,7 @@ T = TypeVar("T")
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Geometry and actuation limits of the Ackermann ATV (ALGORITHMS §4.1, §5.1).
+    """Geometry and actuation limits of the Ackermann ATV (docs/ALGORITHMS.md §4.1, §5.1).
 
     The car centre is the wheelbase midpoint and the centre of the rectangle.
     """
@@ -73,7 +73,7 @@ class VehicleParams:
 
     @property
     def body_radius(self) -> float:
-        """Radius r_b of the two axle discs that cover the rectangle (ALGORITHMS §4.2) [m]."""
+        """Radius r_b of the two axle discs covering the rectangle (docs/ALGORITHMS.md §4.2) [m]."""
         return math.hypot(max(0.5 * self.wheelbase, self.overhang), 0.5 * self.width)
 
 
@@ -173,7 +173,7 @@ class GnssConfig:
 
 @dataclass(frozen=True)
 class ImuConfig:
-    """Simulated attitude sensor reporting roll, pitch and NED yaw (ALGORITHMS §1.3)."""
+    """Simulated attitude sensor reporting roll, pitch and NED yaw (docs/ALGORITHMS.md §1.3)."""
 
     noise_std: float = 0.0
     """Standard deviation of white noise on each Euler angle [rad]."""
@@ -194,7 +194,7 @@ Placement = Literal["centred", "forward"]
 
 @dataclass(frozen=True)
 class GridConfig:
-    """Global and local occupancy grids (ALGORITHMS §2)."""
+    """Global and local occupancy grids (docs/ALGORITHMS.md §2)."""
 
     cell: float = 0.5
     """Cell size c of the global grid, the local window and the observation crop [m]."""

@@ -1,4 +1,4 @@
-"""Obstacle detection in one scan: clusters of the cells its returns fall in (§2.4 B).
+"""Obstacle detection in one scan: clusters of its returns' cells (docs/ALGORITHMS.md §2.5).
 
 The first step of the obstacle tracker (:mod:`carnav_env.tracking`): the returns
 within range are binned into the global grid's cells, the occupied cells grouped

@@ -35,9 +35,9 @@ class CarNavEnv(gym.Env):
 
     ## Description
     Re-enacts Boonyarak & Prempraneerach's electric ATV: a 180° laser, GNSS and
-    IMU feed an occupancy grid (paper §2) from which a policy must steer to the
+    IMU feed an occupancy grid (docs/ALGORITHMS.md §2) from which a policy must steer to the
     target. The world frame is planar: x east, y north, heading counter-clockwise
-    from +x. The car follows the kinematic model of ALGORITHMS §4.1 (front-axle
+    from +x. The car follows the kinematic model of docs/ALGORITHMS.md §4.1 (front-axle
     reference point), integrated with RK4 at ``physics_hz``; the policy acts at
     ``decision_hz`` and each action is held over the physics steps in between.
 

@@ -1,11 +1,11 @@
-"""Geodetic ↔ ECEF ↔ local tangent plane (paper Eqns 1–2, ALGORITHMS §1.1–1.2).
+"""Geodetic ↔ ECEF ↔ local tangent plane (paper Eqns 1–2, docs/ALGORITHMS.md §1.1–1.2).
 
-Eqn 1 (geodetic → ECEF, WGS-84, ALGORITHMS §1.1)::
+Eqn 1 (geodetic → ECEF, WGS-84, docs/ALGORITHMS.md §1.1)::
 
     R_N = a / sqrt(1 − e² sin²φ)
     x = (R_N + h) cos φ cos λ,  y = (R_N + h) cos φ sin λ,  z = (R_N (1 − e²) + h) sin φ
 
-Eqn 2 as corrected in ALGORITHMS §1.2 (subtract the fixed origin *before* rotating,
+Eqn 2 as corrected in docs/ALGORITHMS.md §1.2 (subtract the fixed origin *before* rotating,
 rotation evaluated at the origin's latitude/longitude)::
 
     p_t = R_t^e(φ0, λ0) (p_e − p_e0)
@@ -28,7 +28,7 @@ Two layers:
   ground lies ~196 m below the plane.
 
 Latitudes and longitudes are degrees at every public interface; heights are
-ellipsoidal [m] (for NMEA GGA use h = h_MSL + N_geoid, ALGORITHMS §1.1).
+ellipsoidal [m] (for NMEA GGA use h = h_MSL + N_geoid, docs/ALGORITHMS.md §1.1).
 """
 
 from __future__ import annotations

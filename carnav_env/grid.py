@@ -1,4 +1,4 @@
-"""Occupancy grids (ALGORITHMS §2.1–2.4): the global grid, its local window, the crop.
+"""Occupancy grids (docs/ALGORITHMS.md §2.1–2.4): the global grid, its local window, the crop.
 
 A fixed global grid (:class:`GridSpec`, origin at the lower-left corner) and a local
 window that moves and rotates with the vehicle (``centred`` or ``forward``, §2.2).
@@ -45,7 +45,7 @@ MAX_GRID_CELLS = 16_000_000
 # --------------------------------------------------------------------------- grid geometry
 @dataclass(frozen=True)
 class GridSpec:
-    """Geometry of the fixed global grid (ALGORITHMS §2.1).
+    """Geometry of the fixed global grid (docs/ALGORITHMS.md §2.1).
 
     Cell ``(ix, iy)`` covers ``[x_min + ix·c, x_min + (ix+1)·c) × [y_min + iy·c, …)``;
     arrays are indexed ``[iy, ix]`` (row = iy, y up).
@@ -137,7 +137,7 @@ _NO_BYTES = np.zeros((1, 0, 0), dtype=np.uint8)
 
 # --------------------------------------------------------------------------- occupancy grid
 class Cluster(NamedTuple):
-    """A connected group of obstacle cells (ALGORITHMS §2.4 option B)."""
+    """A connected group of obstacle cells (docs/ALGORITHMS.md §2.4 option B)."""
 
     cells: NDArray[np.int64]
     """``(n, 2)`` cell indices ``[ix, iy]``."""
@@ -154,7 +154,7 @@ class Cluster(NamedTuple):
 
 
 class OccupancyGrid:
-    """The global occupancy grid with its per-cell counts (ALGORITHMS §2.1–2.4).
+    """The global occupancy grid with its per-cell counts (docs/ALGORITHMS.md §2.1–2.4).
 
     Attributes (views, do not write), all ``(ny, nx)``: ``hits`` (int32, scans with a
     return in the cell, §2.3 H_k), ``seen`` (int32, scans that hit or traversed it,

@@ -1,4 +1,4 @@
-"""The occupancy grid's compiled state and entry points (ALGORITHMS §2.2–2.3).
+"""The occupancy grid's compiled state and entry points (docs/ALGORITHMS.md §2.2–2.3).
 
 :class:`GridState` holds every array the compiled code reads and writes;
 :data:`GRID_PARAMS` names the blocks of its packed constants. The entry points
@@ -61,7 +61,7 @@ class GridState(NamedTuple):
 # --------------------------------------------------------------------------- helpers
 @numba.njit(cache=True, nogil=True, inline="always")
 def _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, hx, hy, off):
-    # ALGORITHMS §2.2 membership of the centre of cell (ix, iy).
+    # docs/ALGORITHMS.md §2.2 membership of the centre of cell (ix, iy).
     cx = x_min + (ix + 0.5) * cell - px
     cy = y_min + (iy + 0.5) * cell - py
     return abs(c * cx + s * cy - off) <= hx and abs(-s * cx + c * cy) <= hy

@@ -7,7 +7,7 @@ The observation is a ``gymnasium.spaces.Dict`` with four keys:
 ``grid``
     uint8 ``(1, S, S)`` egocentric crop of the occupancy-probability map that the
     env builds from its own simulated GNSS + IMU + laser (never from ground truth).
-    Value = round(255 · P) with P the probability of occurrence (ALGORITHMS §2.3).
+    Value = round(255 · P) with P the probability of occurrence (docs/ALGORITHMS.md §2.3).
     Crop cell ``(r, c)`` has its centre at body-frame coordinates
     ``x_b = (c + 0.5 − S/2)·cell`` (forward) and ``y_b = (r + 0.5 − S/2)·cell`` (left),
     relative to the *estimated* car centre and heading. So columns run forward and
@@ -18,10 +18,10 @@ The observation is a ``gymnasium.spaces.Dict`` with four keys:
     float32 ``(OBSTACLE_SLOTS · 6,)``, i.e. ``OBSTACLE_SLOTS`` rows of 6 flattened
     row-major (SB3 wants 1-D vectors; :func:`obstacle_rows` gives the ``(K, 6)`` view):
     the obstacles the perception tracks across scans
-    (:class:`carnav_env.perception.ObstacleTracker`, issue 8), nearest first, one row
+    (:class:`~carnav_env.tracking.ObstacleTracker`, docs/ALGORITHMS.md §2.5), nearest first, one row
     per track, columns in :data:`OBSTACLE_FIELDS` order: centre ``x`` (forward) and ``y``
     (left) in the body frame of the *estimated* car centre [m], velocity over ground
-    ``vx``, ``vy`` in the same body axes [m/s] (the v_obs of ALGORITHMS §3.1, like
+    ``vx``, ``vy`` in the same body axes [m/s] (the v_obs of docs/ALGORITHMS.md §3.1, like
     ``goal_vx``/``goal_vy`` for the target), a ``radius`` that covers the seen outline
     [m], and ``valid`` (1 for a confirmed track, 0 for an empty row, whose other
     entries are 0). Built from the same scans as ``grid``, never from ground truth.

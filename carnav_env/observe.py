@@ -2,7 +2,7 @@
 
 :class:`ObservationBuilder` owns the paper's perception
 (:class:`carnav_env.perception.PerceptionPipeline`: pose from GNSS + IMU, Eqns 1–2;
-scan to world, Eqns 3–4; occupancy grid and tracks, §2) and the ``state`` bounds,
+scan to world, Eqns 3–4; occupancy grid and tracks, docs/ALGORITHMS.md §2) and the ``state`` bounds,
 and turns one set of raw sensor readings plus the vehicle's own speed and steering
 into the observation dict of :mod:`carnav_env.observation`. The env
 (:class:`carnav_env.env.CarNavEnv`) calls it with its simulated readings, the

@@ -1,14 +1,14 @@
 """Perception: GNSS + IMU pose, laser returns to the map (Eqns 3–4) and occupancy grids (§2).
 
-This is the code the env *and* the hardware adapter run (ALGORITHMS §1.3–1.4, §2).
+This is the code the env *and* the hardware adapter run (docs/ALGORITHMS.md §1.3–1.4, §2).
 
-Pose (ALGORITHMS §1.2–1.3)
+Pose (docs/ALGORITHMS.md §1.2–1.3)
     :func:`estimate_pose` turns a geodetic fix (Eqns 1–2, :mod:`carnav_env.geodesy`)
     and the IMU's roll, pitch and NED yaw into the ENU-planar car-centre pose
     ``[x, y, θ]``, removing the antenna lever arm with the full attitude;
     θ = wrap(π/2 − ψ).
 
-Scan to world (Eqns 3–4, ALGORITHMS §1.4)
+Scan to world (Eqns 3–4, docs/ALGORITHMS.md §1.4)
     Eqn 3: ``x_l = r cos θ_l, y_l = r sin θ_l`` with ``θ_l = a + 90°`` for the
     body-frame beam angle ``a`` of :class:`~carnav_env.config.LidarConfig`
     (CCW from the heading); scanner → body FRD: ``p_b = (y_l, x_l, 0) + d_s``
@@ -20,7 +20,7 @@ Scan to world (Eqns 3–4, ALGORITHMS §1.4)
 Grid and tracks
     :class:`PerceptionPipeline` integrates each scan into the occupancy grid of
     :mod:`carnav_env.grid` (§2) and the obstacle tracks of :mod:`carnav_env.tracking`
-    (issue 8), then crops the grid around the estimated pose, all in one compiled call
+    (§2.5), then crops the grid around the estimated pose, all in one compiled call
     that hands the grid's and the tracker's public kernel states to their compiled
     entry points (:func:`~carnav_env.grid_kernels.integrate_scan`,
     :func:`~carnav_env.grid_kernels.read_crop`, :func:`~carnav_env.tracking.track_scan`).
@@ -155,7 +155,7 @@ def estimate_pose(
     """Car-centre pose ``[x, y, θ]`` (ENU-planar) from a GNSS fix and the IMU attitude.
 
     The antenna position (Eqns 1–2) minus the antenna lever arm rotated by the
-    full attitude (Eqn 4's matrix); θ = wrap(π/2 − ψ) (ALGORITHMS §1.3). A fix
+    full attitude (Eqn 4's matrix); θ = wrap(π/2 − ψ) (docs/ALGORITHMS.md §1.3). A fix
     with ``valid=False`` is used as it is (the held position); callers decide
     whether to trust it.
 

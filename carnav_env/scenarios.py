@@ -1,4 +1,4 @@
-"""Named, seeded scenarios (ALGORITHMS §5) that produce obstacle layouts.
+"""Named, seeded scenarios (docs/ALGORITHMS.md §5) that produce obstacle layouts.
 
 World frame: x east, y north, heading counter-clockwise from +x; metres, radians.
 Every scenario is a frozen dataclass with ``sample(rng) -> Layout``; all random
@@ -163,7 +163,7 @@ class Scenario(Protocol):
 
 @dataclass(frozen=True)
 class PaperScenario:
-    """Target seeking with two static discs (paper Fig. 8, ALGORITHMS §5.1)."""
+    """Target seeking with two static discs (paper Fig. 8, docs/ALGORITHMS.md §5.1)."""
 
     obstacle_radius: float = 1.0
     """Radius of both discs [m] (not stated in the paper; 0.5–3 m all work)."""
@@ -185,7 +185,7 @@ class PaperScenario:
 
 @dataclass(frozen=True)
 class PaperDetectionScenario:
-    """Obstacle-detection run of paper Figs. 6–7 (ALGORITHMS §5.2, its suggested layout).
+    """Obstacle-detection run of paper Figs. 6–7 (docs/ALGORITHMS.md §5.2, its suggested layout).
 
     The robot drives along y = 50 from left to right; a disc of radius 4 at (45, 60)
     and a 6 × 4 rectangle with its lower-left corner at (60, 38) lie within 15 cells.

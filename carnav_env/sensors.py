@@ -1,6 +1,6 @@
 """Simulated sensors as pure functions of pose, world geometry, config and rng.
 
-Lidar: a 180° planar scanner like the SICK LMS511 (paper §2, Eqn 3 input).
+Lidar: a 180° planar scanner like the SICK LMS511 (the input of Eqn 3, docs/ALGORITHMS.md §1.4).
 GNSS and IMU: see below the marker; they report in the devices' own conventions
 (geodetic fix, NED yaw) so the perception code converts them exactly as on the vehicle.
 """
@@ -101,7 +101,7 @@ def lidar_scan(
 
 
 # --- GNSS and IMU ---
-# GNSS and IMU (ALGORITHMS §1.1–1.3): pure functions of the true pose, the config,
+# GNSS and IMU (docs/ALGORITHMS.md §1.1–1.3): pure functions of the true pose, the config,
 # an explicit sensor state and the rng. They report in the devices' conventions
 # (a geodetic fix; roll, pitch and NED yaw), so the perception code converts them
 # back exactly as on the vehicle (carnav_env.perception.estimate_pose).
@@ -200,7 +200,7 @@ def gnss_fix(
 
 
 def heading_to_yaw(heading: float) -> float:
-    """ENU-planar heading θ (CCW from east) → NED yaw ψ = wrap(π/2 − θ) (ALGORITHMS §1.3)."""
+    """ENU heading θ (CCW from east) → NED yaw ψ = wrap(π/2 − θ) (docs/ALGORITHMS.md §1.3)."""
     return wrap_angle(0.5 * math.pi - heading)
 
 

@@ -1,4 +1,4 @@
-"""Obstacle tracking across scans (issue 8; the v_obs of ALGORITHMS §3.1).
+"""Obstacle tracking across scans (docs/ALGORITHMS.md §2.5; the v_obs of §3.1).
 
 Under ``seen`` (and ``logodds``) a grid cell a mover left decays below τ once seen
 empty about as often as it was hit, so no trail is permanent; but a mover entering
@@ -68,7 +68,7 @@ _END = TRACKER_PARAMS.size
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Obstacle tracking across scans (issue 8: v_obs of ALGORITHMS §3.1).
+    """Obstacle tracking across scans (docs/ALGORITHMS.md §2.5: v_obs of §3.1).
 
     Detections are the 8-connected clusters (§2.4 B) of the cells hit by *this*
     scan's returns; each is tracked by a constant-velocity Kalman filter in the
@@ -401,7 +401,7 @@ def track_scan(state, pts, ranges, ox, oy, heading, dt, usable, px, py, c, s, ou
 
 
 class ObstacleTracker:
-    """Obstacle tracks across scans: positions, velocities and sizes (issue 8).
+    """Obstacle tracks across scans: positions, velocities and sizes (§2.5).
 
     Each scan (:meth:`update`) goes through three steps:
 

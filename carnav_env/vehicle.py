@@ -1,4 +1,4 @@
-"""Kinematic car model with the front-axle midpoint as reference point (ALGORITHMS §4.1, Eqn 11).
+"""Kinematic car model, front-axle midpoint as reference point (docs/ALGORITHMS.md §4.1, Eqn 11).
 
 State ``s = [x, y, θ, β]``: front-axle midpoint (x, y) [m], body heading θ [rad],
 absolute front-wheel direction β = θ + φ [rad] (φ: steering angle, left > 0).

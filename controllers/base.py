@@ -1,4 +1,4 @@
-"""One policy interface for every controller: stable-baselines3's ``predict`` (STYLE §11).
+"""One policy interface for every controller: stable-baselines3's ``predict``.
 
 **The protocol.** A :class:`Policy` has
 ``predict(observation, state=None, episode_start=None, deterministic=False) -> (action, state)``

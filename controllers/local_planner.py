@@ -1,6 +1,6 @@
 """Bemporad's local incremental planning: axle points, virtual work, driving law (Eqns 13–16).
 
-Implements ALGORITHMS.md §4.1–4.5 as pure scalar functions:
+Implements docs/ALGORITHMS.md §4.1–4.5 as pure scalar functions:
 
 * §4.1/4.2 — :func:`axle_points`, :func:`axle_velocities`: the force application points
   are the front-axle midpoint ``p_f`` (the model's reference point) and the rear-axle

@@ -1,6 +1,6 @@
 """Ge & Cui potential field: attractive and repulsive forces, their Jacobian (Eqns 5–10, 18).
 
-Implements ALGORITHMS.md §3 (and the grid obstacles of §2.4 B) as pure functions:
+Implements docs/ALGORITHMS.md §3 (and the grid obstacles of §2.4 B) as pure functions:
 
 * Eqns 5–8, §3.2 — :func:`attractive_potential`, :func:`attractive_force`,
   :func:`attractive_jacobian`:
@@ -27,12 +27,12 @@ Implements ALGORITHMS.md §3 (and the grid obstacles of §2.4 B) as pure functio
   which vanishes at the goal.
 
 Obstacles are static (``v_obs = 0``) unless :func:`cluster_repulsion` gets per-cluster
-velocities (tracked movers, issue 8: then every term uses the relative velocity
+velocities (tracked movers, §2.5: then every term uses the relative velocity
 ``v − v_obs`` of §3.1), and the target is fixed unless ``v_tar`` is given.
 Everything is frame-agnostic: the forces are rotation-equivariant, so the policy evaluates
 them in the body frame of the estimated car centre.
 
-Switch with hysteresis (§6 item 3): every repulsion function takes ``v_switch ≤ 0``. The
+Switch with hysteresis (§6.3): every repulsion function takes ``v_switch ≤ 0``. The
 obstacle repels when ``v_RO > v_switch``; the force itself uses ``max(v_RO, 0)``, so inside
 the band ``v_switch < v_RO ≤ 0`` it is the position-only limit ``−η/ρ_s² n_RO`` of
 §3.5 (i). ``v_switch = 0`` is exactly Ge & Cui's switch.
@@ -536,7 +536,7 @@ def cluster_repulsion(
     A cluster may carry its own disc radius (a tracked obstacle as one "cell" at its
     centre) and a velocity v_obs: it then repels with the relative velocity
     ``v − v_obs`` everywhere in Eqns 9–10 (``v_RO = (v − v_obs)ᵀ n_RO``, ρ_m, F_rep1,
-    F_rep2; ALGORITHMS §3.1), which is Ge & Cui's moving-obstacle field.
+    F_rep2; docs/ALGORITHMS.md §3.1), which is Ge & Cui's moving-obstacle field.
 
     For every point and every cluster, the cluster's nearest cell (by centre distance) is
     a disc of radius ``cell_radius``; its force (:func:`repulsive_force`) is summed over

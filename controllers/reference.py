@@ -1,6 +1,6 @@
 """The paper's reference controller: Ge & Cui potential field + Bemporad local planning.
 
-``PotentialFieldPolicy`` runs one control step of ALGORITHMS.md §4.7 behind the
+``PotentialFieldPolicy`` runs one control step of docs/ALGORITHMS.md §4.7 behind the
 :class:`controllers.base.Policy` interface, perceiving only through the observation:
 
 1. Obstacles (§2.4 B): the egocentric crop is thresholded at ``round(255·τ)`` and split
@@ -42,7 +42,7 @@ paper's controller as published):
   rotated by ``escape_angle`` to the side where the repulsion already deflects the car from
   the attraction (right if undecided); that side is kept for the whole escape.
 
-**Moving obstacles and targets** (issue 8; off by default, so the static behaviour above
+**Moving obstacles and targets** (§2.5; off by default, so the static behaviour above
 is unchanged): with ``use_velocities`` the field uses Ge & Cui's relative velocities
 (§3.1): each crop cluster takes v_obs from the tracked obstacle of the observation's
 ``obstacles`` that matches it (a track whose disc comes within one cell of the cluster),
@@ -123,7 +123,7 @@ _MAY_BE_ZERO = (
 
 @dataclass(frozen=True)
 class PotentialFieldConfig:
-    """Gains of the field and the planner (ALGORITHMS §5.1) and the remedies (§3.5, §6).
+    """Gains of the field and the planner (docs/ALGORITHMS.md §5.1) and the remedies (§3.5, §6).
 
     The vehicle limits, wheelbase, body radius, grid cell, threshold and decision period
     come from the env's ``CarNavConfig``.
@@ -187,7 +187,7 @@ class PotentialFieldConfig:
     escape_angle: float = math.radians(60.0)
     """Rotation of the goal direction during an escape [rad], in (0, π)."""
     use_velocities: bool = False
-    """Ge & Cui's relative velocities (§3.1, issue 8): v_obs of the matching tracked
+    """Ge & Cui's relative velocities (§2.5, §3.1): v_obs of the matching tracked
     obstacle in each cluster's repulsion and v_tar = (goal_vx, goal_vy) in the
     attraction; off: static obstacles and a fixed target (the behaviour without it)."""
     track_obstacles: bool = False

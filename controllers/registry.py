@@ -60,7 +60,7 @@ def random_factory(env_config: CarNavConfig, **kw: Any) -> Policy:
 
 
 BUILTIN_POLICIES: tuple[tuple[str, PolicyFactory], ...] = (
-    ("potential-field", potential_field_factory()),  # the paper's planner + §6 remedies
+    ("potential-field", potential_field_factory()),  # paper's planner + docs/ALGORITHMS.md §6
     ("potential-field-paper", potential_field_factory("paper")),  # exactly as published
     ("potential-field-dynamic", potential_field_factory("dynamic")),  # + tracked velocities
     ("random", random_factory),

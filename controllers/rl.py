@@ -1,19 +1,19 @@
 """RL agents for ``CarNav-v0``: SB3 model construction, the grid + vector extractor, loading.
 
 The learned policies replace the paper's hand-made controller (Ge & Cui potential field,
-Eqns 5–10, with Bemporad's local planning, Eqns 11–17; ALGORITHMS §3–4) by a network that
+Eqns 5–10, with Bemporad's local planning, Eqns 11–17; docs/ALGORITHMS.md §3–4) by a network that
 sees the *same* observation: the egocentric crop of the occupancy-probability grid
-(ALGORITHMS §2.3), the raw 180° scan and the estimated goal/vehicle state
+(docs/ALGORITHMS.md §2.3), the raw 180° scan and the estimated goal/vehicle state
 (:mod:`carnav_env.observation`). Nothing here reads the simulator.
 
 * :class:`CarNavExtractor`: a small "patchify" CNN for ``grid`` (two non-overlapping
-  strided convolutions, STACK §3) and an MLP for the vector part (``scan`` clipped and
+  strided convolutions, docs/STACK.md §3) and an MLP for the vector part (``scan`` clipped and
   scaled to [0, 1], ``state`` scaled by fixed physical scales), concatenated.
 * :class:`AgentConfig` (defined in the torch-free :mod:`controllers.rl_config`) and
   :func:`make_model`: PPO (default) or SAC on a VecEnv, every
   random draw seeded. SAC drops the grid (:func:`observation_keys`): with the CNN it
   trains at about 10 steps/s on these CPUs and its Dict replay buffer would store two
-  grids per transition (STACK §3).
+  grids per transition (docs/STACK.md §3).
 * :class:`RLPolicy` and :func:`load_policy`: a trained model behind the project's
   ``predict`` interface (:mod:`controllers.base`), so ``make_policy("model.zip", cfg)``
   runs wherever the reference runs. The run's settings are read from the JSON sidecar
@@ -372,7 +372,7 @@ def load_policy(
 
 
 def set_torch_threads(n: int = 1) -> None:
-    """Limit torch's intra-op threads (1 on these 2 shared cores, STACK §3).
+    """Limit torch's intra-op threads (1 on these 2 shared cores, docs/STACK.md §3).
 
     Raises:
         ValueError: if ``n`` < 1.

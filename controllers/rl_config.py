@@ -22,7 +22,7 @@ ALGORITHM_NAMES: tuple[str, ...] = ("ppo", "sac")
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """Network and algorithm settings of an RL agent (PPO defaults after STACK §3, §8.5)."""
+    """Network and algorithm settings of an RL agent (PPO defaults after docs/STACK.md §3, §8.5)."""
 
     algo: Algo = "ppo"
     """Algorithm: ``ppo`` or ``sac``."""

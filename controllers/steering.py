@@ -1,6 +1,6 @@
 """Steering law of the local incremental planner and the mapping to the env's action (Eqn 17).
 
-Implements ALGORITHMS.md §4.6 (Eqn 17, [R]) and the actuation step of §4.7:
+Implements docs/ALGORITHMS.md §4.6 (Eqn 17, [R]) and the actuation step of §4.7:
 
 * :func:`fold_angle` — ``arcsin(sin δ)/sign(cos δ)``: δ folded into (−π/2, π/2], the angle
   to the nearer of ``β_F`` and ``β_F + π`` (the front wheels align with the *line* of force).

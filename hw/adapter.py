@@ -1,4 +1,4 @@
-"""RealTimeAdapter: sensors → the env's observation → policy → safety → actuators (PROTOCOLS §7).
+"""RealTimeAdapter: sensors → env observation → policy → safety → actuators (docs/PROTOCOLS.md §7).
 
 Every tick ``k`` at time ``t_k`` (:meth:`RealTimeAdapter.step`):
 
@@ -278,7 +278,7 @@ class RealTimeAdapter:
         return Observed(obs, result, distance)
 
     def _tracking_issue(self, feedback, t: float) -> Issue | None:
-        """Steering encoder vs command error beyond its limit for too long (PROTOCOLS §6)."""
+        """Steering encoder vs command error over its limit too long (docs/PROTOCOLS.md §6)."""
         cfg = self.config.safety
         if feedback is None or not math.isfinite(cfg.steer_tracking_error) or not self._enabled:
             self._track_bad_since = None

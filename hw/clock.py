@@ -1,4 +1,4 @@
-"""Injectable time sources and device-tick helpers (PROTOCOLS.md §1.7, §7).
+"""Injectable time sources and device-tick helpers (docs/PROTOCOLS.md §1.7, §7).
 
 Every part of ``hw/`` that needs the time takes a :class:`Clock`, so tests run on a
 :class:`ManualClock` (deterministic, no sleeping) and the emulated vehicle can run
@@ -184,7 +184,7 @@ class OffsetEstimator:
     """Host − device time offset as the minimum over the last ``window`` samples.
 
     Transport delay only ever adds to host − device, so the minimum tracks the
-    true offset plus the smallest delay seen (PROTOCOLS §1.7, "software PLL").
+    true offset plus the smallest delay seen (docs/PROTOCOLS.md §1.7, "software PLL").
     """
 
     def __init__(self, window: int = 100) -> None:

@@ -1,4 +1,4 @@
-"""Frozen, validated configuration of the hardware stack, loadable from TOML (PROTOCOLS §7).
+"""Frozen, validated configuration of the hardware stack, loadable from TOML (docs/PROTOCOLS.md §7).
 
 Device addresses, ports, baud rates, DAQ scaling (V per rad, V per m/s) and the
 safety limits. The vehicle limits, sensor geometry, grid and control rate are the
@@ -23,7 +23,7 @@ from carnav_env.validate import invalid, is_number, positive, positive_or_inf
 
 @dataclass(frozen=True)
 class ScannerLink:
-    """SICK LMS5xx over TCP (PROTOCOLS §1.1, §1.4, §1.9)."""
+    """SICK LMS5xx over TCP (docs/PROTOCOLS.md §1.1, §1.4, §1.9)."""
 
     host: str = "192.168.0.1"
     """Scanner address (the LMS5xx factory default; a vehicle setting, never a test target)."""
@@ -74,7 +74,7 @@ class ScannerLink:
 
 @dataclass(frozen=True)
 class SerialLink:
-    """A serial device: the MicroStrain 3DM-GX3-45 or an NMEA receiver (PROTOCOLS §2.1, §3)."""
+    """A serial device: MicroStrain 3DM-GX3-45 or NMEA receiver (docs/PROTOCOLS.md §2.1, §3)."""
 
     port: str = "/dev/ttyACM0"
     """Device path (a pty path for the emulators)."""
@@ -108,7 +108,7 @@ PositionSource = Literal["nmea", "mip-gps", "mip-nav"]
 
 @dataclass(frozen=True)
 class ActuatorConfig:
-    """Steering (position mode) and traction (velocity mode) drives behind ±10 V (PROTOCOLS §4)."""
+    """Steering (position mode) and traction (velocity) drives at ±10 V (docs/PROTOCOLS.md §4)."""
 
     backend: Literal["daqmx", "fake"] = "daqmx"
     """``daqmx`` (NI PCI-6221) or ``fake`` (the emulator's plant; refused on a vehicle)."""
@@ -132,7 +132,7 @@ class ActuatorConfig:
     """Written voltages are clamped to ±this (headroom below 10 V) [V]."""
     speed_reference: Literal["rear", "front"] = "rear"
     """Which wheel speed the traction drive controls: the rear-wheel-drive ATV's
-    ``v_rear = u1·cos φ`` (ALGORITHMS §4.1) or the front-axle speed ``u1``."""
+    ``v_rear = u1·cos φ`` (docs/ALGORITHMS.md §4.1) or the front-axle speed ``u1``."""
     steer_encoder_ppr: int = 2000
     """Steering encoder pulses per motor revolution."""
     steer_motor_rev_per_rad: float = 10.0
@@ -166,7 +166,7 @@ class ActuatorConfig:
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    """Data-age limits, stop behaviour and command limits of the safety layer (PROTOCOLS §6)."""
+    """Data-age limits, stop rules, command limits for the safety layer (docs/PROTOCOLS.md §6)."""
 
     scan_max_age: float = 0.15
     """Oldest usable scan [s] (≈ 2.5 periods of a 20–25 Hz scanner)."""

@@ -1,10 +1,10 @@
-"""Real sensor samples in the env's types, for the shared observation path (PROTOCOLS §7).
+"""Real sensor samples in the env's types, for the shared observation path (docs/PROTOCOLS.md §7).
 
 The hardware adapter builds its observation with the env's own
-:class:`carnav_env.observe.ObservationBuilder` (the same perception, Eqns 1–4, §2,
-and the same observation dict). What is specific to the vehicle lives here: the
-laser scan resampled onto the env's beams (:func:`env_ranges`, :func:`resample_scan`),
-and the decoded ``NavSatFix`` and ``Imu`` as the perception's
+:class:`carnav_env.observe.ObservationBuilder` (the same perception, Eqns 1–4 and
+docs/ALGORITHMS.md §2, and the same observation dict). What is specific to the vehicle
+lives here: the laser scan resampled onto the env's beams (:func:`env_ranges`,
+:func:`resample_scan`), and the decoded ``NavSatFix`` and ``Imu`` as the perception's
 :class:`~carnav_env.sensors.GnssFix` and :class:`~carnav_env.sensors.Attitude`.
 """
 

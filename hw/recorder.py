@@ -1,4 +1,4 @@
-r"""Raw-byte logging of every device and replay through the same decoders (PROTOCOLS §7).
+r"""Raw-byte logging of every device and replay through the same decoders (docs/PROTOCOLS.md §7).
 
 **File format** (append-only, length-prefixed, little overhead)::
 

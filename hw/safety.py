@@ -1,6 +1,6 @@
 """The safety layer: freshness monitor, command conditioner, latched state machine, heartbeat.
 
-PROTOCOLS.md §6. Software stops are a convenience; the hardware e-stop chain and
+docs/PROTOCOLS.md §6. Software stops are a convenience; the hardware e-stop chain and
 the external watchdog relay (fed by :class:`Heartbeat`) are the safety function.
 
 **Freshness** (:class:`FreshnessMonitor`): every tick each sensor's age

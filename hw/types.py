@@ -1,11 +1,12 @@
-"""Typed, timestamped samples that the drivers publish (PROTOCOLS.md §5.3, §7).
+"""Typed, timestamped samples that the drivers publish (docs/PROTOCOLS.md §5.3, §7).
 
 Plain frozen dataclasses whose fields follow the ROS messages they mirror
 (``sensor_msgs/LaserScan``, ``NavSatFix``, ``Imu``) one for one, plus the stamp
 every sample carries. Units are SI, angles radians.
 Vendor frames are kept where the rest of the project expects them: the attitude is
 stored as the device's NED Euler angles (what ``carnav_env``'s perception consumes,
-ALGORITHMS §1.3) and the ROS (ENU/FLU) orientation is derived from it (PROTOCOLS §2.7).
+docs/ALGORITHMS.md §1.3) and the ROS (ENU/FLU) orientation is derived from it
+(docs/PROTOCOLS.md §2.7).
 """
 
 from __future__ import annotations
@@ -123,12 +124,12 @@ class Imu:
 
     @property
     def heading_enu(self) -> float:
-        """Planar ENU heading θ = wrap(π/2 − ψ) (ALGORITHMS §1.3) [rad]."""
+        """Planar ENU heading θ = wrap(π/2 − ψ) (docs/ALGORITHMS.md §1.3) [rad]."""
         return wrap_angle(math.pi / 2 - self.yaw)
 
     @property
     def orientation(self) -> tuple[float, float, float, float]:
-        """ROS orientation quaternion (x, y, z, w) of FLU relative to ENU (PROTOCOLS §2.7)."""
+        """ROS orientation quaternion (x, y, z, w) of FLU in ENU (docs/PROTOCOLS.md §2.7)."""
         return euler_to_quaternion(self.roll, -self.pitch, wrap_angle(math.pi / 2 - self.yaw))
 
 

@@ -1,4 +1,4 @@
-"""The paper's detection results (ALGORITHMS §5.2 Figs. 6-7, §5.3 Fig. 10), end to end.
+"""The paper's detection results (docs/ALGORITHMS.md §5.2 Figs. 6-7, §5.3 Fig. 10), end to end.
 
 Ground truth here is computed from the layout's geometry and the ray caster,
 independently of the perception code: boundary cells from densely sampled

@@ -1,4 +1,4 @@
-"""Dynamic worlds, policy side: Ge & Cui's relative velocities in the reference policy (issue 8)."""
+"""Dynamic worlds, policy side: Ge & Cui's relative velocities (docs/ALGORITHMS.md §3.1)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Geodesy (Eqns 1-2) against pymap3d and the ALGORITHMS §1.5 test vectors."""
+"""Geodesy (Eqns 1-2) against pymap3d and the docs/ALGORITHMS.md §1.5 test vectors."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from carnav_env.geodesy import (
 )
 
 ORIGIN = (14.0360, 100.7280, 2.0)
-# ALGORITHMS §1.5 (pymap3d 3.2.0 and scipy, computed independently of this code).
+# docs/ALGORITHMS.md §1.5 (pymap3d 3.2.0 and scipy, computed independently of this code).
 VECTORS = {
     "origin": ((14.0360, 100.7280, 2.0), (-1152049.2434, 6080758.4895, 1536846.7193), (0, 0, 0)),
     "A": (

@@ -148,7 +148,7 @@ def test_rotation_is_scipy_zyx():
 
 
 def test_algorithms_laser_test_vector_ned():
-    # ALGORITHMS §1.5: vehicle at A, roll −1°, pitch 2°, yaw 30°, r = 10 m at θ_l = 60°.
+    # docs/ALGORITHMS.md §1.5: vehicle at A, roll −1°, pitch 2°, yaw 30°, r = 10 m at θ_l = 60°.
     pb = laser_to_body([10.0], [60 * DEG])
     assert np.allclose(pb, [[8.6603, 5.0000, 0.0]], atol=1e-4)
     t = (11.0640, 10.8017, -0.5000)
@@ -184,7 +184,7 @@ def test_scan_to_world_reproduces_the_enu_test_vector():
 
 
 def test_signs_facing_north_east_with_a_front_left_return():
-    # ALGORITHMS §1.3: a car at a known geodetic point facing NE (ψ = 45°) sees a
+    # docs/ALGORITHMS.md §1.3: a car at a known geodetic point facing NE (ψ = 45°) sees a
     # return to its front-left: the point lies north-east of the car and north-west
     # of the straight-ahead line.
     cfg = CarNavConfig(lidar=LidarConfig(n_beams=7, mount_x=0.4))

@@ -183,7 +183,7 @@ def random_middle_branch_states(rng, count):
 
 
 def test_closed_form_force_equals_negative_gradient_of_potential():
-    # ALGORITHMS §3.4: −∇_p U − ∇_v U, for discs with R > 0 and r_b > 0 (d_RO in F_rep2).
+    # docs/ALGORITHMS.md §3.4: −∇_p U − ∇_v U, for discs with R > 0 and r_b > 0 (d_RO in F_rep2).
     rng = np.random.default_rng(3)
     for p, v, c, radius, rb in random_middle_branch_states(rng, 30):
         f, st = repulsive_force(p, v, c, radius, rb, **REP)

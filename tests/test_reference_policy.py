@@ -332,7 +332,7 @@ def test_experiment_box_swerves_right_and_reaches_the_target():
 
 
 class _TrapScenario:
-    """ALGORITHMS §6.1: aligned with the target and a single disc on the line."""
+    """docs/ALGORITHMS.md §6.1: aligned with the target and a single disc on the line."""
 
     def sample(self, rng):
         return Layout(

@@ -1,4 +1,4 @@
-"""Scenario geometry as specified (ALGORITHMS §5)."""
+"""Scenario geometry as specified (docs/ALGORITHMS.md §5)."""
 
 import math
 

@@ -138,7 +138,7 @@ def test_gnss_bad_inputs():
     [(0.0, 90.0), (90.0, 0.0), (45.0, 45.0), (180.0, -90.0), (-90.0, -180.0), (135.0, -45.0)],
 )
 def test_imu_reports_ned_yaw(heading_deg, yaw_deg):
-    # ALGORITHMS §1.3: ψ = π/2 − θ (east = 90°, north = 0°), wrapped to [-π, π).
+    # docs/ALGORITHMS.md §1.3: ψ = π/2 − θ (east = 90°, north = 0°), wrapped to [-π, π).
     att = imu_attitude(np.array([0.0, 0.0, math.radians(heading_deg)]), ImuConfig())
     assert isinstance(att, Attitude)
     assert att.yaw == pytest.approx(math.radians(yaw_deg), abs=1e-12)

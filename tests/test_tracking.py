@@ -1,4 +1,4 @@
-"""Dynamic worlds, perception side: no trails behind movers, obstacle tracking (issue 8)."""
+"""Dynamic worlds, perception: no trails behind movers, tracking (docs/ALGORITHMS.md §2.5)."""
 
 from __future__ import annotations
 

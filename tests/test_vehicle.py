@@ -1,4 +1,4 @@
-"""Physics laws of the kinematic car model (ALGORITHMS §4.1, Eqn 11)."""
+"""Physics laws of the kinematic car model (docs/ALGORITHMS.md §4.1, Eqn 11)."""
 
 import math
 

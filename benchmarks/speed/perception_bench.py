@@ -1,9 +1,9 @@
-"""Perception speed figures for ``carnav bench`` (ALGORITHMS §1–2 hot path).
+"""Perception speed figures for ``carnav bench`` (docs/ALGORITHMS.md §1–2 hot path).
 
-Targets (issue 3): one 361-beam scan updates the grid (free-space traversal in the
+Targets: one 361-beam scan updates the grid (free-space traversal in the
 local window included) in ≤ 100 µs median; the env's whole per-step perception
 (simulate GNSS + IMU, estimate the pose, scan to world, grid update, obstacle
-tracking, crop) costs ≤ ~50 µs median at 181 beams. Issue 8 adds the obstacle
+tracking, crop) costs ≤ ~50 µs median at 181 beams. A last row times the obstacle
 tracker alone (detection clusters, association, Kalman filters) on a ``dynamic``
 layout with movers, through its public ``update``. Scans are precomputed so only
 perception is timed; the car drives a curve through a seeded ``random`` layout with walls (default

@@ -1,4 +1,4 @@
-"""Speed and success figures of the reference policy (issue 4).
+"""Speed and success figures of the reference policy.
 
 * :func:`bench` (for ``carnav bench``): milliseconds per decision of
   ``PotentialFieldPolicy.predict`` (crop → clusters → forces → ∇F → u1, u2 → action) on

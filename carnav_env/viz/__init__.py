@@ -1,12 +1,12 @@
 """Episodes in rerun: a recorder on an explicit ``RecordingStream``, its blueprint and a wrapper.
 
 Nothing here touches rerun's global stream: every call goes through the
-``rerun.RecordingStream`` the recorder was given (STYLE §14). Rendering only
-consumes state (STYLE §8): the recorder reads poses, scans and grids and never
+``rerun.RecordingStream`` the recorder was given. Rendering only consumes
+state: the recorder reads poses, scans and grids and never
 feeds anything back into the env. ``import carnav_env`` does not import this package
 (nor rerun); import it where a recording is made.
 
-**Frames (ALGORITHMS §1.3).** The world frame is ENU-planar (x east, y north,
+**Frames (docs/ALGORITHMS.md §1.3).** The world frame is ENU-planar (x east, y north,
 heading counter-clockwise from +x). rerun's 2D view draws +y downwards, so the
 entity ``world`` carries a static ``Transform3D(scale=[1, -1, 1])``: seen from the
 view origin ``/`` the map has +y up and labels stay readable. The local view does
@@ -25,8 +25,8 @@ steps, ``[D]`` when the policy reports diagnostics.
 ``world/target``, ``world/start``     [E] target disc (radius = goal tolerance), start point
 ``world/grid``                        [E] transform ``translation=(x_min, y_min)``,
                                       ``scale=cell``; [G] ``Image`` of the global probability
-                                      of occurrence (ALGORITHMS §2.1, §2.3), row = iy, col = ix,
-                                      value = round(255·P)
+                                      of occurrence (docs/ALGORITHMS.md §2.1, §2.3), row = iy,
+                                      col = ix, value = round(255·P)
 ``world/grid_extent``                 [E] outline of the global grid
 ``world/car``                         [T] true car-centre pose (translation + rotation)
 ``world/car/footprint``               [S] body rectangle and rear wheels (car frame)
@@ -35,10 +35,10 @@ steps, ``[D]`` when the policy reports diagnostics.
 ``world/car/front_wheels``            [T] front wheels turned by the steering angle φ
 ``world/estimate``                    [T] GNSS + IMU estimated car-centre pose
 ``world/estimate/marker``             [S] dot at the estimated car centre
-``world/estimate/local_window``       [S] local grid window (ALGORITHMS §2.2, its placement)
+``world/estimate/local_window``       [S] local grid window (docs/ALGORITHMS.md §2.2, its placement)
 ``world/estimate/forces``             [D] arrows: attractive and front repulsive at the front
                                       axle point, rear repulsive at the rear axle point, total
-                                      at the front axle point (ALGORITHMS §4.2-4.3)
+                                      at the front axle point (docs/ALGORITHMS.md §4.2-4.3)
 ``world/lidar/hits``                  [T] the perception's world points of valid returns
 ``world/trajectory``                  [T] segment from the previous logged pose (the blueprint
                                       shows this entity with all history up to the cursor)

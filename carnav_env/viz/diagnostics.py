@@ -2,7 +2,7 @@
 
 A policy's ``last_diagnostics`` (see :mod:`controllers.base`) describe the step whose
 observation it decided on. :class:`DiagnosticsColumns` keeps them until the recorder
-sends its pending steps, then draws the forces (ALGORITHMS §4.2-4.3) as arrows in the
+sends its pending steps, then draws the forces (docs/ALGORITHMS.md §4.2-4.3) as arrows in the
 estimated body frame (``world/estimate/forces``, ``local/forces``) and plots their
 magnitudes (``plots/forces``) and the command (``plots/command``).
 """

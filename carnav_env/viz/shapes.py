@@ -45,18 +45,18 @@ def quat_z(theta: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def window_offset(grid: GridConfig) -> float:
-    """Body-frame x of the local window's centre (ALGORITHMS §2.2: o_x = 0 or L_x/2) [m]."""
+    """Body-frame x of the local window's centre (docs/ALGORITHMS.md §2.2: o_x = 0 or L_x/2) [m]."""
     return 0.0 if grid.placement == "centred" else 0.5 * grid.local_length
 
 
 def window_corners(config: CarNavConfig) -> NDArray[np.float32]:
-    """Closed outline of the local grid window in the body frame (ALGORITHMS §2.2)."""
+    """Closed outline of the local grid window in the body frame (docs/ALGORITHMS.md §2.2)."""
     g = config.grid
     return rect(window_offset(g), 0.0, g.local_length, g.local_width)
 
 
 class WheelModel:
-    """Cosmetic wheel rectangles of the Ackermann car (ALGORITHMS §4.1: front at +ℓ/2).
+    """Cosmetic wheel rectangles of the Ackermann car (docs/ALGORITHMS.md §4.1: front at +ℓ/2).
 
     Args:
         config: The env's config (``vehicle.length``, ``width`` and ``wheelbase``).

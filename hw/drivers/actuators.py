@@ -1,4 +1,4 @@
-"""The actuator backend interface and the backend factory (PROTOCOLS §4).
+"""The actuator backend interface and the backend factory (docs/PROTOCOLS.md §4).
 
 :class:`ActuatorBackend` is what the adapter drives: ``enable``, ``disable``,
 ``write(steer, speed)`` (steering-position and drive-velocity commands in SI

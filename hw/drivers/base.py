@@ -1,6 +1,6 @@
 """What every device driver shares: the latest-value slot, raw-byte sink and a reader thread.
 
-PROTOCOLS §7: one reader thread per device decodes into typed samples and puts
+docs/PROTOCOLS.md §7: one reader thread per device decodes into typed samples and puts
 them in a "latest value" slot (a lock plus the sample, which carries its host
 time and sequence number). The control loop only ever reads slots, so no
 decoding happens on its thread.

@@ -1,4 +1,4 @@
-"""NI-DAQmx backend: 2 analog outputs, 2 encoder counters, enable + heartbeat (PROTOCOLS §4.1–4.3).
+"""NI-DAQmx backend: 2 analog outputs, 2 encoders, enable, heartbeat (docs/PROTOCOLS.md §4.1–4.3).
 
 On an NI PCI-6221: AO0 = steering position command, AO1 = traction velocity
 command (±10 V, on-demand writes), ctr0/ctr1 = steering and traction motor

@@ -1,4 +1,4 @@
-"""MicroStrain 3DM-GX3-45 serial MIP client (PROTOCOLS §2.3–2.5, §2.7, §5.3).
+"""MicroStrain 3DM-GX3-45 serial MIP client (docs/PROTOCOLS.md §2.3–2.5, §2.7, §5.3).
 
 Start-up (``configure``): set to idle, ping, read the AHRS/GPS/NAV base rates,
 write the message formats (AHRS {04, 05, 0C, 0E}, GPS {03, 05, 0B}, NAV
@@ -33,7 +33,7 @@ from hw.types import FIX, GBAS_FIX, NO_FIX, SBAS_FIX, Imu, InsStatus, NavSatFix,
 G = 9.80665
 """Standard gravity [m/s²]."""
 TICK = 16e-6
-"""GX3-class internal timestamp tick [s] (PROTOCOLS §2.4, [K])."""
+"""GX3-class internal timestamp tick [s] (docs/PROTOCOLS.md §2.4, [K])."""
 
 AHRS_FIELDS = (0x04, 0x05, 0x0C, 0x0E)
 GPS_FIELDS = (0x03, 0x05, 0x0B)
@@ -118,7 +118,7 @@ class Gx345Driver(SerialDevice):
         return reply
 
     def on_open(self, stop: threading.Event) -> None:
-        """Idle, ping, formats, streams, resume (PROTOCOLS §2.5)."""
+        """Idle, ping, formats, streams, resume (docs/PROTOCOLS.md §2.5)."""
         self._stream.reset()
         if not self.link.configure:
             return

@@ -1,4 +1,4 @@
-"""SICK LMS5xx TCP client: connect, log in, subscribe, decode, reconnect (PROTOCOLS §1.4, §1.9, §6).
+"""SICK LMS5xx TCP client: log in, subscribe, decode, reconnect (docs/PROTOCOLS.md §1.4, §1.9, §6).
 
 The reader thread connects to the configured address, runs the start-up
 sequence (``SetAccessMode`` → ``LMCstartmeas`` → ``Run`` when ``login`` is set,

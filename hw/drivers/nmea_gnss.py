@@ -1,4 +1,4 @@
-"""Generic NMEA 0183 GNSS receiver over serial (PROTOCOLS §3, §5.3).
+"""Generic NMEA 0183 GNSS receiver over serial (docs/PROTOCOLS.md §3, §5.3).
 
 Publishes a :class:`hw.types.NavSatFix` for every GGA (status from the fix
 quality: 0 → NO_FIX, 1 → FIX, 2/4/5 → GBAS_FIX, anything else NO_FIX; altitude =

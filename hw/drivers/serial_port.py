@@ -1,4 +1,4 @@
-"""A serial device reader: open with pyserial, read, reopen with backoff (PROTOCOLS §3.3).
+"""A serial device reader: open with pyserial, read, reopen with backoff (docs/PROTOCOLS.md §3.3).
 
 A serial port gives no disconnect event, so a dead device shows up as silence
 (handled by the safety layer's data-age limits) or, for USB adapters and ptys

@@ -1,4 +1,4 @@
-"""A 3DM-GX3-45 on a pty: answers MIP commands and streams AHRS/GPS/NAV packets (PROTOCOLS §2).
+"""A 3DM-GX3-45 on a pty: answers MIP commands, streams AHRS/GPS/NAV packets (docs/PROTOCOLS.md §2).
 
 Commands: ping, idle (stops streaming), resume, get base rate (replies with the
 0x83/0x84/0x8A rate field), message format (stores the decimation), stream
@@ -23,7 +23,7 @@ from hw.protocols import mip
 from hw.protocols.mip import MipField, MipStream
 
 BASE_RATES = {"ahrs": 100, "gps": 4, "nav": 100}
-"""Base rates of the emulated device [Hz] (PROTOCOLS §2.3)."""
+"""Base rates of the emulated device [Hz] (docs/PROTOCOLS.md §2.3)."""
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""A generic NMEA GNSS receiver on a pty: GGA, RMC, VTG and HDT at a fixed rate (PROTOCOLS §3).
+"""A generic NMEA GNSS receiver on a pty: GGA, RMC, VTG, HDT at a fixed rate (docs/PROTOCOLS.md §3).
 
 Fault injection: ``fix_lost`` (GGA quality 0 with empty position fields, RMC
 status ``V``, no VTG), ``frozen`` (silent), :meth:`corrupt_next`.

@@ -1,10 +1,10 @@
 """The simulated vehicle behind the emulators: truth, drives, contacts and raw sensor values.
 
 This is the only part of ``hw/`` that drives the simulator (with the rest of
-``hw/emulators``): the Ackermann model of ALGORITHMS §4.1
+``hw/emulators``): the Ackermann model of docs/ALGORITHMS.md §4.1
 (:mod:`carnav_env.vehicle`), contacts from :mod:`carnav_env.world` (pymunk) and the
 sensor models of :mod:`carnav_env.sensors`. The drives behave like the Copley
-panels (PROTOCOLS §4.4): the steering drive tracks its position command with a
+panels (docs/PROTOCOLS.md §4.4): the steering drive tracks its position command with a
 first-order lag and a slew limit, the traction drive tracks its velocity command
 with a first-order lag; both hold zero when disabled. A contact stops the car and
 latches :attr:`SimPlant.collided`.

@@ -1,4 +1,4 @@
-"""A pseudo-terminal pair standing in for a serial device (PROTOCOLS §3.3).
+"""A pseudo-terminal pair standing in for a serial device (docs/PROTOCOLS.md §3.3).
 
 The driver opens :attr:`PtyDevice.path` exactly like a real port; the emulator
 reads from and writes to the master side. The slave is put in raw mode at once

@@ -1,4 +1,4 @@
-"""The whole hardware stack against the simulated plant (PROTOCOLS §7, "emulated" mode).
+"""The whole hardware stack against the simulated plant (docs/PROTOCOLS.md §7, "emulated" mode).
 
 :class:`EmulatedVehicle` builds the :class:`~hw.emulators.plant.SimPlant`, the
 scanner's TCP server on 127.0.0.1 (ephemeral port), the GX3-45 and NMEA ptys and

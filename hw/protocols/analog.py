@@ -1,11 +1,11 @@
-"""The ±10 V analog command of the Copley drives: typed commands ↔ volts (PROTOCOLS §4.4).
+"""The ±10 V analog command of the Copley drives: typed commands ↔ volts (docs/PROTOCOLS.md §4.4).
 
 Pure and I/O-free, like the other protocols. The drives read their analog input
 with a configured scaling (the command at +10 V, CME 2), so our side of the map is
 ``v = clamp(cmd / cmd_at_10V · 10, ±v_lim)`` and the drives do the inverse. The
 steering drive runs in position mode (φ [rad]); the traction drive in velocity mode,
 for the rear-wheel-drive ATV on the rear-axle speed ``v_rear = u1·cos φ``
-(ALGORITHMS §4.1) or, with ``speed_reference="front"``, on u1 itself.
+(docs/ALGORITHMS.md §4.1) or, with ``speed_reference="front"``, on u1 itself.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""MicroStrain 3DM-GX3-45 MIP packets: framing, Fletcher checksum, fields (PROTOCOLS.md §2).
+"""MicroStrain 3DM-GX3-45 MIP packets: framing, Fletcher checksum, fields (docs/PROTOCOLS.md §2).
 
 Pure and I/O-free.
 

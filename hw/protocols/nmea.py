@@ -1,4 +1,4 @@
-"""NMEA 0183 GGA/RMC/VTG/HDT: a thin layer over pynmea2 plus sentence builders (PROTOCOLS §3).
+"""NMEA 0183 GGA/RMC/VTG/HDT: a thin layer over pynmea2, sentence builders (docs/PROTOCOLS.md §3).
 
 Pure and I/O-free. Decoding goes through ``pynmea2.parse(line, check=True)``
 after the pitfalls of §3.2 are handled: the line is cut at its last ``$`` (junk

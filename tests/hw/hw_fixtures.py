@@ -1,6 +1,6 @@
-"""Worked examples of PROTOCOLS.md §1.2, §1.8, §2.2, §2.6 and a classic NMEA sentence.
+"""Worked examples of docs/PROTOCOLS.md §1.2, §1.8, §2.2, §2.6 and a classic NMEA sentence.
 
-Copied here so the tests never read /work/shared.
+Kept here so the tests are self-contained.
 """
 
 COLA_A_SCAN = (

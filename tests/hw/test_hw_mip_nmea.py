@@ -42,7 +42,7 @@ def test_ahrs_euler_worked_example():
 
 
 def test_field_lengths_match_the_table():
-    # §2.4 field lengths (with their 2 header bytes).
+    # docs/PROTOCOLS.md §2.4 field lengths (with their 2 header bytes).
     expect = {
         (0x80, 0x04): 14,
         (0x80, 0x0C): 14,

@@ -53,7 +53,7 @@ def test_worked_example_encodes_byte_for_byte():
 
 
 def test_cola_b_fixed_offsets_match_sick_scan_xd():
-    # §1.8: u32 at 38 = t_scan, u32 at 52 = scan frequency, u16 at 60 = encoders,
+    # docs/PROTOCOLS.md §1.8: u32 at 38 = t_scan, u32 at 52 = scan frequency, u16 at 60 = encoders,
     # u16 at 62 = 16-bit channels, DIST1 at 64, sample count at 83.
     b = COLA_B_SCAN
     assert struct.unpack_from(">I", b, 38)[0] == 0x100F3A2

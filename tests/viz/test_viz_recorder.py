@@ -133,7 +133,7 @@ def test_synthetic_episode_round_trip(tmp_path):
 
 
 def test_global_grid_image_is_placed_in_world_coordinates(tmp_path):
-    """ALGORITHMS §2.1: cell (i, j) has its centre at (x_min + (i+½)c, y_min + (j+½)c)."""
+    """docs/ALGORITHMS.md §2.1: cell (i, j) has its centre at (x_min + (i+½)c, y_min + (j+½)c)."""
     path = tmp_path / "grid.rrd"
     prob = np.zeros((SPEC.ny, SPEC.nx), dtype=np.float32)
     prob[7, 50] = 1.0  # row = iy = 7, col = ix = 50
