@@ -148,13 +148,25 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
     """
     from carnav_env import sensors
     from carnav_env.observation import assemble_observation
-    from carnav_env.vehicle import integrate_with_centres
+    from carnav_env.vehicle import integrate_with_centres, state_from_centre
+    from carnav_env.world import World
 
     env = gym.make("CarNav-v0", scenario="random", config=_config(n_beams))
     env.reset(seed=1)
     base = env.unwrapped
     cfg = base.config
     veh = cfg.vehicle
+    # The env's state after reset, rebuilt from its public layout (what reset computes).
+    layout = base.layout
+    geometry = layout.geometry_at(0.0, layout.geometry(walls=layout.walls))
+    target = layout.target_at(0.0)
+    pose = np.asarray(layout.start, dtype=np.float64)
+    vstate = state_from_centre(layout.start, 0.0, veh)
+    world = World(veh)
+    world.set_layout(layout, walls=layout.walls)
+    world.set_car_pose(*pose)
+    sim_time = 0.0
+    _, gnss_state = sensors.gnss_fix(pose, cfg.gnss, None, sim_time, base.np_random)
 
     def timeit(fn) -> float:
         ts = []
@@ -166,7 +178,7 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
 
     def physics():
         _, centres = integrate_with_centres(
-            base._vstate,
+            vstate,
             0.5,
             0.0,
             veh.wheelbase,
@@ -175,17 +187,15 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
             cfg.substeps,
             True,
         )
-        base._world.first_collision(centres, sweep=0.5 * veh.max_speed * cfg.dt)
+        world.first_collision(centres, sweep=0.5 * veh.max_speed * cfg.dt)
 
-    pose = base._pose
-    ranges = sensors.lidar_scan(pose, base._geometry, cfg.lidar)
-    gnss_state = base._gnss_state
+    ranges = sensors.lidar_scan(pose, geometry, cfg.lidar)
 
     def gnss_imu():
-        sensors.gnss_fix(pose, cfg.gnss, gnss_state, base._sim_time, base.np_random)
+        sensors.gnss_fix(pose, cfg.gnss, gnss_state, sim_time, base.np_random)
         sensors.imu_attitude(pose, cfg.imu, base.np_random)
 
-    fix, _ = sensors.gnss_fix(pose, cfg.gnss, gnss_state, base._sim_time, base.np_random)
+    fix, _ = sensors.gnss_fix(pose, cfg.gnss, gnss_state, sim_time, base.np_random)
     attitude = sensors.imu_attitude(pose, cfg.imu, base.np_random)
     result = base.perception.step(ranges, fix, attitude)
 
@@ -194,7 +204,7 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
             ranges,
             result.pose,
             result.crop,
-            base._target,
+            target,
             0.0,
             0.0,
             cfg,
@@ -207,7 +217,7 @@ def step_breakdown(n_beams: int = 181, reps: int = 2000) -> dict[str, float]:
     out = {
         "physics (RK4 x5 + broad phase, per decision)": timeit(physics),
         "lidar scan (compiled ray caster)": timeit(
-            lambda: sensors.lidar_scan(pose, base._geometry, cfg.lidar)
+            lambda: sensors.lidar_scan(pose, geometry, cfg.lidar)
         ),
         "GNSS + IMU simulation": timeit(gnss_imu),
         "perception (pose, scan, grid, tracks, crop)": timeit(

@@ -40,6 +40,11 @@ class PtyDevice:
         """Flip a byte in each of the next ``n`` writes."""
         self._corrupt += n
 
+    @property
+    def corrupt_pending(self) -> bool:
+        """Whether the next write will be corrupted."""
+        return self._corrupt > 0
+
     def write(self, data: bytes) -> int:
         """Write without blocking; returns the bytes accepted (the rest is dropped)."""
         if self._corrupt > 0 and data:

@@ -253,7 +253,7 @@ class EmulatedVehicle:
             -p.yaw_rate(),
             self.emu.geoid_sep,
         )
-        corrupt = self.gx_pty._corrupt > 0
+        corrupt = self.gx_pty.corrupt_pending
         for kind in self.gx_pty.poll(values):
             self.emitted[kind] += 1
             if not corrupt:
@@ -261,7 +261,7 @@ class EmulatedVehicle:
                 self._expect_more(slot, 1)
         heading = math.degrees(att.yaw) % 360.0
         course = math.degrees(math.atan2(ve, vn)) % 360.0
-        corrupt = self.nmea_pty._corrupt > 0
+        corrupt = self.nmea_pty.corrupt_pending
         if self.nmea_pty.poll(
             t, fix.lat_deg, fix.lon_deg, fix.h, math.hypot(ve, vn), course, heading
         ):
