@@ -1,10 +1,10 @@
 """What every ``carnav`` subcommand shares: options from dataclasses, and input errors.
 
 A subcommand declares its options as a frozen dataclass whose field docstrings are the
-``--help`` texts. :func:`add_dataclass_arguments` adds one
+``--help`` texts (docs/ARCHITECTURE.md §5). :func:`add_dataclass_arguments` adds one
 ``--field-name`` option per field and :func:`dataclass_from_args` builds the dataclass from
-the options given (the others keep the dataclass defaults), so ``__post_init__`` validates command
-lines, Python calls and TOML files alike. ``cli_field(default, **argparse_kw)`` passes
+the options given (the others keep the dataclass defaults), so ``__post_init__`` validates
+command lines, Python calls and TOML files alike. ``cli_field(default, **argparse_kw)`` passes
 extra argparse settings (``nargs``, ``action="append"``, ``metavar``) for one field.
 
 Bad input raises :class:`UsageError`; ``carnav`` prints it as one line,
