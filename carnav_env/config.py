@@ -319,7 +319,7 @@ class MapObservationConfig:
     """The optional ``map`` / ``map_pose`` observation keys (:mod:`carnav_env.observation`).
 
     A world-aligned window of the global occupancy grid (the ``seen`` byte map,
-    ALGORITHMS §2.3) around the *estimated* car position, for planners and CNN
+    docs/ALGORITHMS.md §2.3) around the *estimated* car position, for planners and CNN
     policies; :meth:`carnav_env.grid.OccupancyGrid.window` reads it.
     """
 

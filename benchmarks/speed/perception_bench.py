@@ -184,7 +184,7 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
     return rows
 
 
-# ------------------------------------------------------------ kilometre routes (issue 15)
+# ------------------------------------------------------------ kilometre routes (missions)
 def _mission_route(spacing: float, seed: int = 0) -> tuple[np.ndarray, WorldGeometry]:
     """Car poses every ``spacing`` m along a 1 km route of 8 waypoints, with clutter.
 
@@ -269,7 +269,7 @@ def mission_memory(spacing: float) -> dict[str, float]:
 
 
 def tiled_map_rows(quick: bool) -> list[tuple[str, float, str]]:
-    """The global map at kilometre scale (issue 15): memory, update and step costs, window read.
+    """The global map at kilometre scale (missions): memory, update and step costs, window read.
 
     Along the 1 km, 8-waypoint route of :func:`_mission_route` with clutter (poses
     every 0.5 m with ``quick``, else every 0.1 m, i.e. 2 m/s at 20 Hz), on a grid
