@@ -1,9 +1,9 @@
-"""Perception speed figures for ``carnav bench`` (ALGORITHMS §1–2 hot path).
+"""Perception speed figures for ``carnav bench`` (docs/ALGORITHMS.md §1–2 hot path).
 
-Targets (issue 3): one 361-beam scan updates the grid (free-space traversal in the
+Targets: one 361-beam scan updates the grid (free-space traversal in the
 local window included) in ≤ 100 µs median; the env's whole per-step perception
 (simulate GNSS + IMU, estimate the pose, scan to world, grid update, obstacle
-tracking, crop) costs ≤ ~50 µs median at 181 beams. Issue 8 adds the obstacle
+tracking, crop) costs ≤ ~50 µs median at 181 beams. A last row times the obstacle
 tracker alone (detection clusters, association, Kalman filters) on a ``dynamic``
 layout with movers, through its public ``update``. Scans are precomputed so only
 perception is timed; the car drives a curve through a seeded ``random`` layout with walls (default
@@ -186,7 +186,7 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
     return rows
 
 
-# ------------------------------------------------------------ kilometre routes (issue 15)
+# ------------------------------------------------------------ kilometre routes (missions)
 def _mission_route(spacing: float, seed: int = 0) -> tuple[np.ndarray, WorldGeometry]:
     """Car poses every ``spacing`` m along a 1 km route of 8 waypoints, with clutter.
 
@@ -271,7 +271,7 @@ def mission_memory(spacing: float) -> dict[str, float]:
 
 
 def tiled_map_rows(quick: bool) -> list[tuple[str, float, str]]:
-    """The global map at kilometre scale (issue 15): memory, update and step costs, window read.
+    """The global map at kilometre scale (missions): memory, update and step costs, window read.
 
     Along the 1 km, 8-waypoint route of :func:`_mission_route` with clutter (poses
     every 0.5 m with ``quick``, else every 0.1 m, i.e. 2 m/s at 20 Hz), on a grid

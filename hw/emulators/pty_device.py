@@ -1,4 +1,4 @@
-"""A pseudo-terminal pair standing in for a serial device (PROTOCOLS §3.3).
+"""A pseudo-terminal pair standing in for a serial device (docs/PROTOCOLS.md §3.3).
 
 The driver opens :attr:`PtyDevice.path` exactly like a real port; the emulator
 reads from and writes to the master side. The slave is put in raw mode at once
@@ -39,6 +39,11 @@ class PtyDevice:
     def corrupt_next(self, n: int = 1) -> None:
         """Flip a byte in each of the next ``n`` writes."""
         self._corrupt += n
+
+    @property
+    def corrupt_pending(self) -> bool:
+        """Whether the next write will be corrupted."""
+        return self._corrupt > 0
 
     def write(self, data: bytes) -> int:
         """Write without blocking; returns the bytes accepted (the rest is dropped)."""
