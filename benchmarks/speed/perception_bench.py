@@ -351,7 +351,7 @@ def tiled_map_rows(quick: bool) -> list[tuple[str, float, str]]:
     return rows
 
 
-# ------------------------------------------------------- the map observation (issues 14/16)
+# ------------------------------------------------------------------ the map observation
 def map_observation_rows(quick: bool, size: int = 128) -> list[tuple[str, float, str]]:
     """Env steps/s on ``paper`` with the ``map`` / ``map_pose`` keys off and on (A/B).
 
