@@ -42,10 +42,9 @@ from carnav_env.grid_kernels import (
     dense_field,
     integrate_scan,
     read_crop,
-    read_window,
+    read_window_at,
     sample_map,
     tiles_for,
-    window_origin,
 )
 from carnav_env.types import ScanPoints
 from carnav_env.validate import check, finite, positive
@@ -56,6 +55,10 @@ grows with the tiles the laser reaches, about 21 kB per 32 × 32-cell tile)."""
 
 BYTES_PER_TILE = TILE_CELLS * (4 * 4 + 4 + 1)
 """Storage of one tile: four int32 counts, a float32 log-odds and a byte per cell."""
+
+_FARTHEST_CELL = float(1 << 40)
+# A window centre farther than this from the grid [cells] is an error (the cell index
+# must stay an exact integer).
 
 DENSE_TILES = 256
 """Extents of at most this many tiles (about 5.4 MB) get storage for every tile at once."""
@@ -522,17 +525,18 @@ class OccupancyGrid:
             size: Side M [cells], >= 1.
             out: Optional ``(size, size)`` uint8 buffer to fill (else a fresh array).
         """
-        x, y = (float(v) for v in np.asarray(centre, dtype=np.float64)[:2])
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f"centre={centre!r} must be finite")
+        x, y = float(centre[0]), float(centre[1])  # type: ignore[index]
+        spec = self.spec
+        far = max(abs(x - spec.x_min), abs(y - spec.y_min)) / spec.cell
+        if not far < _FARTHEST_CELL:  # also NaN and inf
+            raise ValueError(f"centre={centre!r} must be finite and within 2**40 cells of the grid")
         if not (isinstance(size, (int, np.integer)) and size >= 1):
             raise ValueError(f"size={size!r} must be an integer >= 1")
         if out is None:
             out = np.empty((size, size), dtype=np.uint8)
         elif out.shape != (size, size) or out.dtype != np.uint8 or not out.flags.c_contiguous:
             raise ValueError(f"out must be a C-contiguous ({size}, {size}) uint8 array")
-        ix0, iy0, x0, y0 = window_origin(self._args, x, y, int(size))
-        read_window(self._args, ix0, iy0, out)
+        ix0, iy0, x0, y0 = read_window_at(self._args, x, y, out)
         return MapWindow(out, x0, y0, self.spec.cell, ix0, iy0)
 
     def local_view(self, pose: ArrayLike, normalisation: str | None = None) -> NDArray[np.float32]:

@@ -148,9 +148,10 @@ def _dda_axis(g0, dg, i0):
 def _seen_byte(cf, b, min_seen, min_returns):
     # round(255·P) of the cell whose counts start at cf[b], P = hits/seen under the
     # ``seen`` normalisation (exactly as OccupancyGrid.probability, then as the crop).
-    n = cf[b + 1]
-    if n >= min_seen and cf[b + 2] >= min_returns:
-        return np.uint8(np.rint(255.0 * np.float64(np.float32(cf[b] / n))))
+    u = np.uint64(b)  # unsigned indices: no negative-index wrap test (see integrate_scan)
+    n = cf[u + np.uint64(1)]
+    if n >= min_seen and cf[u + np.uint64(2)] >= min_returns:
+        return np.uint8(np.rint(255.0 * np.float64(np.float32(cf[u] / n))))
     return np.uint8(0)
 
 
@@ -158,8 +159,8 @@ def _seen_byte(cf, b, min_seen, min_returns):
 def _tile_base(tile_index, tiles, capacity, ix, iy):
     # First slot of the tile holding cell (ix, iy) (inside the extent), giving the
     # tile storage from the pool on its first write; −1 when the pool is full.
-    tx = ix >> TILE_SHIFT
-    ty = iy >> TILE_SHIFT
+    tx = np.uint64(ix >> TILE_SHIFT)
+    ty = np.uint64(iy >> TILE_SHIFT)
     t = tile_index[ty, tx]
     if t < 0:
         if tiles[0] >= capacity:
@@ -205,6 +206,8 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         pool (:meth:`carnav_env.grid.OccupancyGrid.ensure_capacity`) before the next scan.
     """
     tile_index, cf, lf, pf, scans, tiles, params = state
+    # Slots are indexed as unsigned integers: numba then drops the negative-index
+    # wrap test of every access, which pays for the tile bookkeeping.
     scans[0] += 1
     scan = scans[0]
     capacity = lf.shape[0] // TILE_CELLS
@@ -241,13 +244,13 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         base = _tile_base(tile_index, tiles, capacity, ix, iy)
         if base < 0:
             continue
-        j = base + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK)
-        b = 4 * j
-        cf[b + 2] += 1
-        if cf[b + 3] != hit_mark:
-            cf[b + 3] = hit_mark
+        j = np.uint64(base + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK))
+        b = np.uint64(4) * j
+        cf[b + np.uint64(2)] += 1
+        if cf[b + np.uint64(3)] != hit_mark:
+            cf[b + np.uint64(3)] = hit_mark
             cf[b] += 1
-            cf[b + 1] += 1
+            cf[b + np.uint64(1)] += 1
             v = lf[j] + l_occ
             lf[j] = v if v < l_clip else l_clip
         pf[j] = _seen_byte(cf, b, min_seen, min_returns)
@@ -269,6 +272,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
     g_hi_y = y_max - 1e-6
     inner_start = abs(qx0) < fx and abs(qy0) < fy and g_lo_x < ox < g_hi_x and g_lo_y < oy < g_hi_y
     n_pts = pts.shape[0]
+    start_base = -1
     for k in range(n_pts + free.shape[0]):
         is_hit = k < n_pts
         if is_hit:
@@ -332,7 +336,10 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         ly = iy & _MASK
         lo = (ly << TILE_SHIFT) + lx
         row = sy * TILE
-        base = -1
+        # A beam clipped nowhere near its start begins in the scanner's cell: that
+        # tile's first slot is looked up once per scan (start_base), not per beam.
+        from_scanner = t0 <= 0.0
+        base = start_base if from_scanner else -1
         for _ in range(nsteps + 1):
             u_out = tmx if tmx < tmy else tmy
             if (
@@ -345,12 +352,14 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
             ):
                 if base < 0:
                     base = _tile_base(tile_index, tiles, capacity, ix, iy)
+                    if from_scanner:
+                        start_base = base
                 if base >= 0:
-                    j = base + lo
-                    b = 4 * j
-                    if cf[b + 3] < free_mark:  # not yet hit or traversed in this scan
-                        cf[b + 3] = free_mark
-                        cf[b + 1] += 1
+                    j = np.uint64(base + lo)
+                    b = np.uint64(4) * j
+                    if cf[b + np.uint64(3)] < free_mark:  # not yet hit or traversed in this scan
+                        cf[b + np.uint64(3)] = free_mark
+                        cf[b + np.uint64(1)] += 1
                         v = lf[j] + l_free
                         lf[j] = v if v > -l_clip else -l_clip
                         if cf[b] > 0:
@@ -364,6 +373,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                     lx &= _MASK
                     lo = (ly << TILE_SHIFT) + lx
                     base = -1
+                    from_scanner = False
                 else:
                     lo += sx
             else:
@@ -374,6 +384,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                     ly &= _MASK
                     lo = (ly << TILE_SHIFT) + lx
                     base = -1
+                    from_scanner = False
                 else:
                     lo += row
     total = tile_index.shape[0] * tile_index.shape[1]
@@ -490,10 +501,10 @@ def _gather_seen(tile_index, p8, x_min, y_min, cell, nx, ny, x, y, c, s, x0, y0,
             for q in range(cols):
                 ix = int((bx + c * cell * q) * inv)
                 iy = int((by + s * cell * q) * inv)
-                t = tile_index[iy >> TILE_SHIFT, ix >> TILE_SHIFT]
+                t = tile_index[np.uint64(iy >> TILE_SHIFT), np.uint64(ix >> TILE_SHIFT)]
                 v = np.uint8(0)
                 if t >= 0:
-                    v = p8[t * TILE_CELLS + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK)]
+                    v = p8[np.uint64(t * TILE_CELLS + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK))]
                 of[o + q] = v
         else:
             for q in range(cols):
@@ -575,28 +586,50 @@ def read_window(state, ix0, iy0, out):
     rows = out.shape[0]
     cols = out.shape[1]
     of = out.reshape(rows * cols)
-    of[:] = 0
     # The window's rows and columns inside the extent: [r_lo, r_hi) × [q_lo, q_hi).
     q_lo = min(max(-ix0, 0), cols)
     q_hi = max(min(nx - ix0, cols), q_lo)
     r_lo = min(max(-iy0, 0), rows)
     r_hi = max(min(ny - iy0, rows), r_lo)
     if q_lo >= q_hi:
-        return
-    for r in range(r_lo, r_hi):
-        iy = iy0 + r
+        r_hi = r_lo
+    # Unsigned indices below: no negative-index wrap test, so the copies vectorise.
+    for r in range(rows):
         o = r * cols
+        if r < r_lo or r >= r_hi:
+            for q in range(cols):
+                of[np.uint64(o + q)] = 0
+            continue
+        for q in range(q_lo):
+            of[np.uint64(o + q)] = 0
+        for q in range(q_hi, cols):
+            of[np.uint64(o + q)] = 0
+        iy = iy0 + r
         ty = iy >> TILE_SHIFT
         row_off = (iy & _MASK) << TILE_SHIFT
         for tx in range((ix0 + q_lo) >> TILE_SHIFT, ((ix0 + q_hi - 1) >> TILE_SHIFT) + 1):
-            t = tile_index[ty, tx]
+            t = tile_index[np.uint64(ty), np.uint64(tx)]
+            qa = max(q_lo, (tx << TILE_SHIFT) - ix0)
+            qb = min(q_hi, ((tx + 1) << TILE_SHIFT) - ix0)
             if t >= 0:  # copy this tile's part of the row
-                qa = max(q_lo, (tx << TILE_SHIFT) - ix0)
-                qb = min(q_hi, ((tx + 1) << TILE_SHIFT) - ix0)
                 src = t * TILE_CELLS + row_off + ix0 - (tx << TILE_SHIFT)
                 for q in range(qa, qb):
-                    # Unsigned indices: no negative-index wrap test, so the copy vectorises.
                     of[np.uint64(o + q)] = p8[np.uint64(src + q)]
+            else:  # a tile never written: unknown
+                for q in range(qa, qb):
+                    of[np.uint64(o + q)] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def read_window_at(state, x, y, out):
+    """:func:`window_origin` then :func:`read_window` in one call, ``out`` ``(M, M)``.
+
+    Returns:
+        ``(ix0, iy0, x0, y0)`` of :func:`window_origin` for ``size = M``.
+    """
+    ix0, iy0, x0, y0 = window_origin(state, x, y, out.shape[0])
+    read_window(state, ix0, iy0, out)
+    return ix0, iy0, x0, y0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -645,5 +678,6 @@ __all__ = [
     "read_crop",
     "window_origin",
     "read_window",
+    "read_window_at",
     "dense_field",
 ]
