@@ -10,6 +10,7 @@ the vehicle.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -20,6 +21,7 @@ from carnav_env import sensors
 from carnav_env.action import action_space, decode_action
 from carnav_env.config import CarNavConfig, from_dict
 from carnav_env.geometry import wrap_angle
+from carnav_env.missions.progress import MissionProgress
 from carnav_env.observation import observation_space
 from carnav_env.observe import ObservationBuilder
 from carnav_env.perception import GridSpec, PerceptionPipeline
@@ -84,6 +86,16 @@ class CarNavEnv(gym.Env):
     or the footprint touches an obstacle; ``truncated`` by ``max_episode_steps``
     (1200 decisions = 60 s for ``CarNav-v0``).
 
+    A ``mission`` scenario (docs/ALGORITHMS.md §5.5) is a list of waypoints: the goal
+    is the active waypoint, which moves on when the car centre comes within its
+    acceptance radius; the episode terminates when the last one is reached, on a
+    collision, or when the estimated car centre leaves the geofence (less than the
+    layout's ``fence_margin`` inside it); it is truncated at the layout's
+    ``time_limit``, which scales with the mission's length (make the env with
+    ``max_episode_steps=-1`` so the registered step limit does not cut it short).
+    The GNSS tangent plane is the mission's (its origin replaces ``config.gnss``'s),
+    and the ``goal`` reward term is paid once per waypoint reached.
+
     ## Arguments
     ``gymnasium.make("CarNav-v0", scenario="paper", config=CarNavConfig(...),
     scenario_options={...}, render_mode="rgb_array")``. ``scenario`` is a name in
@@ -95,7 +107,10 @@ class CarNavEnv(gym.Env):
     ``pose`` [x, y, θ] true car centre, ``estimated_pose`` (GNSS + IMU),
     ``steer`` [rad], ``speed`` [m/s], ``collision``, ``goal_reached``,
     ``distance_to_goal`` [m], ``target`` (its position now, for moving targets),
-    ``sim_time`` [s], ``reward_terms``.
+    ``sim_time`` [s], ``reward_terms``; ``waypoint_index`` (the active waypoint; the
+    number of waypoints once all are reached), ``waypoints``, ``mission_complete`` and
+    ``geofence_breach`` (a single target is a mission of one waypoint without a fence);
+    for a mission also ``distance_along`` (route covered) and ``distance_left`` [m].
 
     ## Version History
     * v0: initial release.
@@ -157,6 +172,8 @@ class CarNavEnv(gym.Env):
         layout = self.scenario.sample(self.np_random)
         self.layout = layout
         self._walls = layout.walls
+        self._episode_config = self._config_for(layout)
+        self._mission = None if layout.mission is None else MissionProgress(layout.mission)
         self._world.set_layout(layout, walls=self._walls)
         self._static_geometry = layout.geometry(walls=self._walls)
         self._geometry = layout.geometry_at(0.0, self._static_geometry)
@@ -164,8 +181,8 @@ class CarNavEnv(gym.Env):
         self._target = layout.target_at(0.0)
 
         spec = GridSpec.covering(layout.bounds, cfg.grid)
-        if self.observer is None:
-            self.observer = ObservationBuilder(cfg, spec)
+        if self.observer is None or self.observer.config != self._episode_config:
+            self.observer = ObservationBuilder(self._episode_config, spec)
         else:
             self.observer.reset(spec)
         self._gnss_state: sensors.GnssState | None = None
@@ -179,8 +196,16 @@ class CarNavEnv(gym.Env):
         self._prev_action = (0.0, 0.0)
         self._distance = float(math.dist(self._pose[:2], self._target))
         self._collision = self._world.in_collision()
-        self._goal = self._distance <= cfg.goal_tolerance
+        self._breach = False
+        if self._mission is None:
+            self._goal = self._distance <= cfg.goal_tolerance
+        else:
+            self._goal = False
+            if self._advance_mission(*self._pose[:2].tolist()):  # it starts on waypoint 0
+                self._distance = float(math.dist(self._pose[:2], self._target))
         obs = self._observe()
+        if self._mission is not None:
+            self._breach = self._mission_breach()
         info = self._info({t: 0.0 for t in ("progress", "collision", "goal", "time", "smoothness")})
         return obs, info
 
@@ -232,7 +257,13 @@ class CarNavEnv(gym.Env):
             self._target = self.layout.target_at(self._sim_time)
             self._geometry = self.layout.geometry_at(self._sim_time, self._static_geometry)
         self._distance = math.hypot(cx - self._target[0], cy - self._target[1])
-        self._goal = self._distance <= cfg.goal_tolerance and not self._collision
+        if self._mission is None:
+            self._goal = self._distance <= cfg.goal_tolerance and not self._collision
+            reached = self._goal
+            truncated = False
+        else:
+            reached = not self._collision and self._advance_mission(cx, cy)
+            self._goal = self._mission.complete
 
         obs = self._observe()
         act = (u1 / veh.max_speed, steer_rate / veh.max_steer_rate)
@@ -240,7 +271,7 @@ class CarNavEnv(gym.Env):
             prev_distance,
             self._distance,
             self._collision,
-            self._goal,
+            reached,
             (k + 1) * cfg.physics_dt,
             act,
             self._prev_action,
@@ -248,7 +279,13 @@ class CarNavEnv(gym.Env):
         self._prev_action = act
         reward = total_reward(terms, cfg.reward)
         terminated = self._collision or (self._goal and cfg.terminate_on_goal)
-        return obs, reward, terminated, False, self._info(terms)
+        if self._mission is not None:
+            self._breach = self._mission_breach()
+            if reached:  # progress counts to the waypoint reached, then to the next one
+                self._distance = math.dist((cx, cy), self._target)
+            terminated = terminated or self._breach
+            truncated = not terminated and self._sim_time >= self.layout.time_limit
+        return obs, reward, terminated, truncated, self._info(terms)
 
     def render(self) -> np.ndarray | None:
         """Top-down RGB image of the world, the car, its beams and the target."""
@@ -273,12 +310,34 @@ class CarNavEnv(gym.Env):
         return None if self.observer is None else self.observer.perception
 
     # ---------------------------------------------------------------- internals
+    def _config_for(self, layout: Layout) -> CarNavConfig:
+        """The env config with the GNSS tangent plane at the mission's origin, if any."""
+        if layout.mission is None:
+            return self.config
+        o = layout.mission.origin_point
+        gnss = dataclasses.replace(
+            self.config.gnss, origin_lat_deg=o.lat, origin_lon_deg=o.lon, origin_h=o.height
+        )
+        return dataclasses.replace(self.config, gnss=gnss)
+
+    def _advance_mission(self, x: float, y: float) -> bool:
+        """Pass the active waypoint if (x, y) reached it; the target becomes the next one."""
+        reached = self._mission.update(x, y, self._sim_time)
+        if reached:
+            self._target = np.asarray(self._mission.target, dtype=np.float64)
+        return reached
+
+    def _mission_breach(self) -> bool:
+        """Whether the estimated car centre lies less than the margin inside the fence."""
+        x, y = float(self._estimated_pose[0]), float(self._estimated_pose[1])
+        return self._mission.clearance(x, y) < self.layout.fence_margin
+
     def _observe(self) -> dict[str, np.ndarray]:
         cfg = self.config
         rng = self.np_random
         ranges = sensors.lidar_scan(self._pose, self._geometry, cfg.lidar, rng)
         fix, self._gnss_state = sensors.gnss_fix(
-            self._pose, cfg.gnss, self._gnss_state, self._sim_time, rng
+            self._pose, self._episode_config.gnss, self._gnss_state, self._sim_time, rng
         )
         attitude = sensors.imu_attitude(self._pose, cfg.imu, rng)
         target_velocity = (
@@ -298,7 +357,7 @@ class CarNavEnv(gym.Env):
         return obs
 
     def _info(self, terms: dict[str, float]) -> dict[str, Any]:
-        return {
+        info = {
             "pose": self._pose.copy(),
             "estimated_pose": self._estimated_pose,  # a fresh array from the perception
             "steer": self._steer,
@@ -310,3 +369,22 @@ class CarNavEnv(gym.Env):
             "sim_time": self._sim_time,
             "reward_terms": terms,
         }
+        m = self._mission
+        if m is None:
+            info.update(
+                waypoint_index=int(self._goal),
+                waypoints=1,
+                mission_complete=self._goal,
+                geofence_breach=False,
+            )
+        else:
+            x, y = float(self._pose[0]), float(self._pose[1])
+            info.update(
+                waypoint_index=m.index,
+                waypoints=m.n,
+                mission_complete=m.complete,
+                geofence_breach=self._breach,
+                distance_along=m.distance_along(x, y),
+                distance_left=m.distance_left(x, y),
+            )
+        return info

@@ -8,12 +8,14 @@ draws come from the generator passed in (the env's ``np_random``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Literal, Protocol
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from carnav_env.missions import Clutter, Mission, MissionGenerator, load_mission
 from carnav_env.motion import LinearMotion, Motion, PathMotion, random_walk
 from carnav_env.raycast import WorldGeometry
 from carnav_env.validate import at_least, check, in_range, integer, non_negative, positive
@@ -76,6 +78,13 @@ class Layout:
         movers: Moving obstacles (issue: dynamic worlds); their position at the
             episode's simulated time t comes from their motion.
         target_motion: Motion of the target, or ``None`` for a fixed ``target``.
+        mission: The GPS waypoint mission of a ``mission`` scenario (then ``target`` is
+            its first waypoint, and the env moves the goal from waypoint to waypoint),
+            or ``None`` for a single target.
+        time_limit: Simulated time after which the env truncates the episode [s], or
+            ``None`` for none of its own (the registered step limit applies).
+        fence_margin: The env ends the episode when the estimated car centre lies less
+            than this far inside the mission's geofence [m].
     """
 
     circles: NDArray[np.float64]
@@ -86,6 +95,9 @@ class Layout:
     walls: bool = False
     movers: tuple[Mover, ...] = ()
     target_motion: Motion | None = None
+    mission: Mission | None = None
+    time_limit: float | None = None
+    fence_margin: float = 0.0
 
     def __post_init__(self) -> None:
         circles = np.asarray(self.circles, dtype=np.float64).reshape(-1, 3)
@@ -459,6 +471,88 @@ class DynamicScenario:
         )
 
 
+@dataclass(frozen=True)
+class MissionScenario:
+    """A GPS waypoint mission (docs/ALGORITHMS.md §5.5) with clutter along its legs.
+
+    The car starts at the mission's start, heading along the first leg; the goal is the
+    active waypoint, which moves on when the car comes within its acceptance radius.
+    The mission is ``mission`` (a :class:`~carnav_env.missions.Mission` or the path of a
+    ``.gpx``, ``.plan`` or ``.toml`` file, loaded once) or, when that is ``None``, a new
+    one from ``generator`` at every reset. ``clutter`` (``None``: none) places discs and
+    boxes along the legs from the env's generator, never closing a leg off.
+
+    The episode's time limit is the mission's length over ``time_limit_speed`` plus
+    ``time_limit_slack``; the arena is the bounding box of the route and the fence.
+    """
+
+    mission: Mission | str | Path | None = None
+    """The mission, a mission file, or ``None`` for a generated one per episode."""
+    generator: MissionGenerator = field(default_factory=MissionGenerator)
+    """Random missions (when ``mission`` is ``None``); a dict gives its fields."""
+    clutter: Clutter | None = field(default_factory=Clutter)
+    """Obstacles along the legs, or ``None``; a dict gives its fields."""
+    fence_margin: float = 0.0
+    """A breach is an estimated car centre less than this far inside the fence [m]."""
+    time_limit_speed: float = 0.5
+    """Mean speed the time limit allows for [m/s]."""
+    time_limit_slack: float = 60.0
+    """Time added to the limit [s]."""
+    arena_margin: float = 5.0
+    """Room round the route and the fence in the arena bounds [m]."""
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        mission = self.mission
+        if isinstance(mission, (str, Path)):
+            mission = load_mission(mission)  # MissionError names the file and the item
+        check(
+            mission is None or isinstance(mission, Mission),
+            o,
+            "mission",
+            mission,
+            "must be a Mission, a mission file path or None",
+        )
+        object.__setattr__(self, "mission", mission)
+        for name, cls in (("generator", MissionGenerator), ("clutter", Clutter)):
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                try:
+                    value = cls(**value)
+                except TypeError as exc:
+                    raise ValueError(f"{o}.{name}={value!r} is invalid: {exc}") from None
+                object.__setattr__(self, name, value)
+            ok = isinstance(value, cls) or (name == "clutter" and value is None)
+            check(ok, o, name, value, f"must be a {cls.__name__} or a dict of its fields")
+        non_negative(o, fence_margin=self.fence_margin, time_limit_slack=self.time_limit_slack)
+        positive(o, time_limit_speed=self.time_limit_speed, arena_margin=self.arena_margin)
+
+    def sample(self, rng: np.random.Generator) -> Layout:
+        """The mission (drawn from ``rng`` if generated) and its clutter."""
+        mission: Mission = self.mission if self.mission is not None else self.generator.sample(rng)  # type: ignore[assignment]
+        circles, polys = np.zeros((0, 3)), ()
+        if self.clutter is not None:
+            circles, boxes = self.clutter.place(rng, mission.path_xy, mission.fence)
+            polys = tuple(box_polygon(*b) for b in boxes.tolist())
+        pts: list[Any] = [mission.path_xy]
+        if mission.fence_vertices_xy is not None:
+            pts.append(mission.fence_vertices_xy)
+        allp = np.vstack(pts)
+        lo, hi = allp.min(axis=0) - self.arena_margin, allp.max(axis=0) + self.arena_margin
+        sx, sy = mission.start_xy.tolist()
+        tx, ty = mission.waypoints_xy[0].tolist()
+        return Layout(
+            circles=circles,
+            polygons=polys,
+            start=(sx, sy, mission.initial_course),
+            target=(tx, ty),
+            bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+            mission=mission,
+            time_limit=mission.length / self.time_limit_speed + self.time_limit_slack,
+            fence_margin=self.fence_margin,
+        )
+
+
 SCENARIOS: dict[str, type] = {
     "paper": PaperScenario,
     "paper-detection": PaperDetectionScenario,
@@ -468,6 +562,7 @@ SCENARIOS: dict[str, type] = {
     "crossing": CrossingScenario,
     "moving-target": MovingTargetScenario,
     "dynamic": DynamicScenario,
+    "mission": MissionScenario,
 }
 """Scenario classes by name."""
 
@@ -502,4 +597,5 @@ __all__ = [
     "CrossingScenario",
     "MovingTargetScenario",
     "DynamicScenario",
+    "MissionScenario",
 ]
