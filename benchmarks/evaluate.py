@@ -11,6 +11,14 @@ worst episode) and decisions per second (t), and writes ``evaluation.md``,
 
     carnav evaluate --policy reference=potential-field --policy ppo=PPO.zip --policy random
 
+``--missions N`` also drives every policy through N generated GPS waypoint missions
+(5–10 waypoints over 300–1,000 m with clutter along the legs, seeds ``--mission-seed``…;
+``controllers.mission_evaluation``) and reports completion, collision, breach and
+timeout rates and SPL per leg in ``missions.md`` and ``missions_<policy>.json``;
+``--no-suite`` runs the missions only::
+
+    carnav evaluate --no-suite --missions 100 --policy potential-field
+
 ``--ray ADDRESS`` fans the episodes out as Ray tasks (the ``ray`` extra; ``local`` starts
 a local Ray with ``--ray-cpus`` CPUs); the records are the same as without Ray, apart
 from the decision-rate timings.
@@ -76,6 +84,12 @@ class EvaluateOptions:
     """Also write every record to this JSON file."""
     progress: bool = True
     """Show a progress bar."""
+    suite: bool = True
+    """Run the scenario suite (--no-suite: only the missions)."""
+    missions: int = 0
+    """Generated GPS waypoint missions per policy (0: none)."""
+    mission_seed: int = 300_000
+    """Seed of the first generated mission (then +1 each)."""
 
     def __post_init__(self) -> None:
         from carnav_env.validate import integer
@@ -83,6 +97,10 @@ class EvaluateOptions:
         o = type(self).__name__
         integer(o, "chunk_size", self.chunk_size, 1)
         integer(o, "examples", self.examples, 0)
+        integer(o, "missions", self.missions, 0)
+        integer(o, "mission_seed", self.mission_seed, 0)
+        if not self.suite and self.missions == 0:
+            raise ValueError("EvaluateOptions.suite=False leaves nothing to run; add --missions N")
         if self.ray_cpus is not None:
             integer(o, "ray_cpus", self.ray_cpus, 1)
 
@@ -116,6 +134,8 @@ def run(args: argparse.Namespace) -> int:
         env_config = None
         if opts.config:
             env_config = load_toml(CarNavConfig, existing_file(opts.config, "--config"))
+    if not opts.suite:
+        return _run_missions(opts, policies, env_config)
     episodes = suite.episodes()
     examples = example_indices(episodes, opts.examples)
     t0 = time.perf_counter()
@@ -163,4 +183,43 @@ def run(args: argparse.Namespace) -> int:
         )
     for k, v in files.items():
         print(f"{k}: {v}")
+    if opts.missions:
+        return _run_missions(opts, policies, env_config)
+    return 0
+
+
+def _run_missions(opts: EvaluateOptions, policies: list, env_config) -> int:  # noqa: ANN001
+    """The mission section: every policy on ``opts.missions`` generated missions."""
+    from controllers.mission_evaluation import (
+        evaluate_missions,
+        format_mission_summary,
+        summarise_missions,
+        write_mission_results,
+    )
+
+    out = Path(opts.out)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [
+        "# Generated missions",
+        "",
+        f"`carnav {' '.join(sys.argv[1:]) or 'evaluate'}`: {opts.missions} missions per policy "
+        f"(seeds {opts.mission_seed}…{opts.mission_seed + opts.missions - 1}), "
+        f"{time.strftime('%Y-%m-%d %H:%M')}",
+        "",
+    ]
+    for p in policies:
+        t0 = time.perf_counter()
+        results = evaluate_missions(
+            p.name, opts.missions, opts.mission_seed, p.env_id, env_config, progress=opts.progress
+        )
+        summary = summarise_missions(results)
+        line = f"{p.label:<16} missions {format_mission_summary(summary)}"
+        print(line)
+        write_mission_results(out / f"missions_{p.label}.json", results, summary)
+        lines.append(
+            f"- **{p.label}** (`{p.name}` on {p.env_id}, "
+            f"{time.perf_counter() - t0:.0f} s wall): {format_mission_summary(summary)}"
+        )
+    (out / "missions.md").write_text("\n".join(lines) + "\n")
+    print(f"missions: {out / 'missions.md'}")
     return 0

@@ -3,9 +3,14 @@
 Example::
 
     carnav rollout --scenario paper --policy potential-field --episodes 1 --record paper.rrd
+    carnav rollout --mission examples/campus_loop.gpx --policy potential-field
 
 Prints one row per episode and a summary line; ``--json`` also writes every episode and
 the summary (:func:`controllers.statistics.summarise`), ``--record`` a rerun recording.
+``--mission FILE`` (a ``.gpx``, ``.plan`` or ``.toml`` mission) runs the ``mission``
+scenario on that file; ``--scenario mission`` alone runs generated missions. A mission
+prints its waypoints reached, outcome and SPL per leg
+(:mod:`controllers.mission_evaluation`).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 from benchmarks.options import (
@@ -33,7 +39,9 @@ class RolloutOptions:
 
     scenario: str = "paper"
     """Scenario name: paper, paper-detection, experiment-box, random, empty, crossing,
-    moving-target or dynamic."""
+    moving-target, dynamic or mission (generated missions)."""
+    mission: str | None = None
+    """Mission file (.gpx, .plan or .toml) to drive; implies --scenario mission."""
     policy: str = "potential-field"
     """Policy name (potential-field, potential-field-paper, potential-field-dynamic, random)
     or the path of a trained model .zip (needs the 'rl' extra)."""
@@ -93,6 +101,8 @@ def make_env(
         ids = [k for k in gym.registry if k.startswith("CarNav")]
         raise UsageError(f"--env-id {env_id!r}: not a registered env id; known: {ids}")
     kwargs: dict[str, Any] = {"scenario": scenario}
+    if scenario == "mission":
+        kwargs["max_episode_steps"] = -1  # the mission's own, length-scaled time limit
     if config:
         kwargs["config"] = load_toml(CarNavConfig, existing_file(config, "--config"))
     if scenario_options:
@@ -110,19 +120,25 @@ def run(args: argparse.Namespace) -> int:
 
     opts: RolloutOptions = options_from_args(RolloutOptions, args)
     options = parse_key_values(opts.scenario_option, "--scenario-option")
+    scenario = opts.scenario
+    if opts.mission:
+        if opts.scenario not in ("paper", "mission"):
+            raise UsageError(f"--mission {opts.mission!r} drives a mission; drop --scenario")
+        scenario, options["mission"] = "mission", str(existing_file(opts.mission, "--mission"))
     for flag, path in (("--json", opts.json), ("--record", opts.record)):
         if path:
             writable_path(path, flag)
     with user_input():
-        env = make_env(opts.env_id, opts.scenario, opts.config, options)
+        env = make_env(opts.env_id, scenario, opts.config, options)
         policy = make_policy(opts.policy, env.unwrapped.config)
+    label = Path(opts.mission).stem if opts.mission else scenario
     if opts.record:
         from carnav_env.viz import RecordEpisode, open_recorder
 
         recorder = open_recorder(
             opts.record,
             spawn=opts.spawn,
-            recording_id=f"{opts.scenario}__{opts.policy}__seed{opts.seed}",
+            recording_id=f"{label}__{opts.policy}__seed{opts.seed}",
         )
         env = RecordEpisode(
             env,
@@ -130,9 +146,11 @@ def run(args: argparse.Namespace) -> int:
             record_every=opts.record_every,
             diagnostics=lambda: getattr(policy, "last_diagnostics", None),
         )
+    if scenario == "mission":
+        return _run_missions(env, policy, opts, label)
     results: list[EpisodeResult] = []
     try:
-        for i in tqdm(range(opts.episodes), desc=f"{opts.scenario}/{opts.policy}", unit="ep"):
+        for i in tqdm(range(opts.episodes), desc=f"{label}/{opts.policy}", unit="ep"):
             results.append(run_episode(env, policy, opts.seed + i, not opts.stochastic))
     finally:
         env.close()  # also closes (flushes) the recorder
@@ -141,6 +159,42 @@ def run(args: argparse.Namespace) -> int:
     if opts.json:
         with open(opts.json, "w") as fh:
             json.dump({"episodes": [asdict(r) for r in results], "summary": summary}, fh, indent=2)
+    if opts.record:
+        print(f"recording written to {opts.record}  (open it with: rerun {opts.record})")
+    return 0
+
+
+def _run_missions(env: Any, policy: Any, opts: RolloutOptions, label: str) -> int:
+    """The mission rollout: one row per mission, a summary line, optional JSON."""
+    from tqdm import tqdm
+
+    from controllers.mission_evaluation import (
+        format_mission_summary,
+        run_mission,
+        summarise_missions,
+        write_mission_results,
+    )
+
+    results = []
+    try:
+        for i in tqdm(range(opts.episodes), desc=f"{label}/{opts.policy}", unit="mission"):
+            results.append(run_mission(env, policy, opts.seed + i, not opts.stochastic))
+    finally:
+        env.close()
+    print(
+        f"{'seed':>6} {'waypoints':>9} {'outcome':>9} {'time[s]':>8} {'path[m]':>8} "
+        f"{'route[m]':>8} {'SPL/leg':>7}"
+    )
+    for r in results:
+        spl = sum(r.leg_spl) / len(r.leg_spl)
+        print(
+            f"{r.seed:>6} {f'{r.reached}/{r.waypoints}':>9} {r.outcome:>9} {r.time:>8.1f} "
+            f"{r.path_length:>8.1f} {r.length:>8.1f} {spl:>7.3f}"
+        )
+    summary = summarise_missions(results)
+    print(format_mission_summary(summary))
+    if opts.json:
+        write_mission_results(opts.json, results, summary)
     if opts.record:
         print(f"recording written to {opts.record}  (open it with: rerun {opts.record})")
     return 0
