@@ -20,7 +20,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from carnav_env.config import CarNavConfig
-from carnav_env.observation import assemble_observation, state_bounds
+from carnav_env.observation import (
+    STATE_INDEX,
+    assemble_observation,
+    goal_in_body_frame,
+    make_state,
+    state_bounds,
+)
 from carnav_env.perception import GridSpec, PerceptionPipeline, PerceptionResult
 from carnav_env.sensors import Attitude, GnssFix
 
@@ -100,3 +106,24 @@ class ObservationBuilder:
             result.obstacles,
         )
         return obs, result
+
+    def retarget(
+        self, obs: dict[str, np.ndarray], pose: ArrayLike, target: tuple[float, float] | np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """``obs`` with the goal entries of ``state`` for a new, fixed ``target``.
+
+        For a mission whose active waypoint moved on after this step's observation was
+        built (the vehicle sees the arrival on the estimate that observation produced):
+        the same scan, grid, pose, speed and steering, the goal of the next waypoint.
+        """
+        st = obs["state"]
+        i = STATE_INDEX
+        state = make_state(
+            goal_in_body_frame(np.asarray(pose, dtype=np.float64), target),
+            float(st[i["speed"]]),
+            float(st[i["steer"]]),
+            float(st[i["yaw_rate"]]),
+            self.state_low,
+            self.state_high,
+        )
+        return {**obs, "state": state}

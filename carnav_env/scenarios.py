@@ -471,6 +471,16 @@ class DynamicScenario:
         )
 
 
+def mission_bounds(mission: Mission, margin: float = 5.0) -> tuple[float, float, float, float]:
+    """Bounding box of a mission's route and fence plus ``margin`` [m] (the arena, the grid)."""
+    pts: list[Any] = [mission.path_xy]
+    if mission.fence_vertices_xy is not None:
+        pts.append(mission.fence_vertices_xy)
+    allp = np.vstack(pts)
+    lo, hi = allp.min(axis=0) - margin, allp.max(axis=0) + margin
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
 @dataclass(frozen=True)
 class MissionScenario:
     """A GPS waypoint mission (docs/ALGORITHMS.md §5.5) with clutter along its legs.
@@ -534,11 +544,6 @@ class MissionScenario:
         if self.clutter is not None:
             circles, boxes = self.clutter.place(rng, mission.path_xy, mission.fence)
             polys = tuple(box_polygon(*b) for b in boxes.tolist())
-        pts: list[Any] = [mission.path_xy]
-        if mission.fence_vertices_xy is not None:
-            pts.append(mission.fence_vertices_xy)
-        allp = np.vstack(pts)
-        lo, hi = allp.min(axis=0) - self.arena_margin, allp.max(axis=0) + self.arena_margin
         sx, sy = mission.start_xy.tolist()
         tx, ty = mission.waypoints_xy[0].tolist()
         return Layout(
@@ -546,7 +551,7 @@ class MissionScenario:
             polygons=polys,
             start=(sx, sy, mission.initial_course),
             target=(tx, ty),
-            bounds=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
+            bounds=mission_bounds(mission, self.arena_margin),
             mission=mission,
             time_limit=mission.length / self.time_limit_speed + self.time_limit_slack,
             fence_margin=self.fence_margin,
@@ -598,4 +603,5 @@ __all__ = [
     "MovingTargetScenario",
     "DynamicScenario",
     "MissionScenario",
+    "mission_bounds",
 ]

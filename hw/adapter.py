@@ -21,6 +21,15 @@ Every tick ``k`` at time ``t_k`` (:meth:`RealTimeAdapter.step`):
 the injectable clock), never drifting, and counts overruns; too many in a row
 stop the vehicle. Tests drive ``step`` directly on a manual clock.
 
+With a ``mission`` (docs/ALGORITHMS.md §5.5) the target is the active waypoint of a
+:class:`carnav_env.missions.progress.MissionProgress` fed with the pose estimate: a
+waypoint reached moves the target on (and starts a new leg for the policy, SB3's
+``episode_start``), logs the progress (waypoint k of n, distance left) to the
+``mission`` channel of the raw log and to :mod:`logging`, and the last one stops the
+vehicle. A pose estimate less than ``safety.fence_margin`` inside the geofence is a
+latching ``geofence:breach`` issue: a commanded stop in the same tick, then FAULT
+(PROTOCOLS §6).
+
 While the fix is lost the position is dead-reckoned from the last estimate with
 the measured speed and steering and the IMU heading, and handed to the perception
 as a not-valid fix (the grid is not updated, the pose keeps moving).
@@ -29,6 +38,7 @@ as a not-valid fix (the grid is not updated, the pose keeps moving).
 from __future__ import annotations
 
 import json
+import logging
 import math
 from collections import deque
 from collections.abc import Callable
@@ -38,6 +48,8 @@ from typing import Any
 import numpy as np
 
 from carnav_env.action import decode_action
+from carnav_env.missions import Mission
+from carnav_env.missions.progress import MissionProgress
 from carnav_env.observe import ObservationBuilder
 from carnav_env.perception import GridSpec, PerceptionResult
 from carnav_env.sensors import (
@@ -64,6 +76,8 @@ from hw.safety import (
     SensorSnapshot,
 )
 from hw.types import Imu, InsStatus, LaserScan, NavSatFix
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -113,28 +127,33 @@ class TickRecord:
     gnss_degraded: bool
     heartbeat: bool
     overrun: bool
+    waypoint: int | None = None
+    """Active waypoint of a mission (the number of waypoints once complete), else None."""
+    distance_left: float | None = None
+    """Distance left along a mission from the pose estimate [m], else None."""
 
     def to_json(self) -> str:
-        """Compact JSON of the record."""
-        return json.dumps(
-            {
-                "k": self.k,
-                "t": round(self.t, 6),
-                "state": self.state.value,
-                "steer": self.command.steer,
-                "speed": self.command.speed,
-                "volts": self.volts,
-                "action": self.action,
-                "issues": [str(i) for i in self.issues],
-                "pose": self.estimated_pose,
-                "dist": self.distance_to_goal,
-                "goal": self.goal_reached,
-                "degraded": self.gnss_degraded,
-                "hb": self.heartbeat,
-                "overrun": self.overrun,
-            },
-            separators=(",", ":"),
-        )
+        """Compact JSON of the record (with ``wp`` and ``left`` on a mission)."""
+        doc = {
+            "k": self.k,
+            "t": round(self.t, 6),
+            "state": self.state.value,
+            "steer": self.command.steer,
+            "speed": self.command.speed,
+            "volts": self.volts,
+            "action": self.action,
+            "issues": [str(i) for i in self.issues],
+            "pose": self.estimated_pose,
+            "dist": self.distance_to_goal,
+            "goal": self.goal_reached,
+            "degraded": self.gnss_degraded,
+            "hb": self.heartbeat,
+            "overrun": self.overrun,
+        }
+        if self.waypoint is not None:
+            doc["wp"] = self.waypoint
+            doc["left"] = self.distance_left
+        return json.dumps(doc, separators=(",", ":"))
 
 
 class RealTimeAdapter:
@@ -152,6 +171,8 @@ class RealTimeAdapter:
         history: Ticks kept in :attr:`records`.
         warm_up: Run perception and the policy once at construction, so JIT compilation
             and first-call costs never land in a control tick.
+        mission: A GPS waypoint mission in ``config.env.gnss``'s tangent plane (see
+            :func:`hw.mission.mission_hw_config`), or ``None`` for ``config.target``.
     """
 
     def __init__(
@@ -166,6 +187,7 @@ class RealTimeAdapter:
         truth_pose: Callable[[], np.ndarray] | None = None,
         history: int = 100_000,
         warm_up: bool = True,
+        mission: Mission | None = None,
     ) -> None:
         self.config = config
         env = config.env
@@ -180,7 +202,12 @@ class RealTimeAdapter:
         self.spec = GridSpec.covering(config.bounds, env.grid)
         self.builder = ObservationBuilder(env, self.spec)
         self.target: tuple[float, float] = config.target
-        """Target (x east, y north) in the tangent plane [m]; a mission may move it."""
+        """Target (x east, y north) in the tangent plane [m]; a mission moves it."""
+        self.progress: MissionProgress | None = None
+        """The mission's progress (``None`` without a mission)."""
+        if mission is not None:
+            self.progress = MissionProgress(mission, config.safety.fence_margin)
+            self.target = self.progress.target
         self.monitor = FreshnessMonitor(
             config.safety, require_ins=config.position_source == "mip-nav"
         )
@@ -338,7 +365,9 @@ class RealTimeAdapter:
         if self.consecutive_overruns > self.config.safety.max_consecutive_overruns:
             extra.append(Issue("overrun", "late", f"{self.consecutive_overruns} ticks late"))
         observed = self._observe(snap, health, t, extra)
-        if observed is not None and self.fsm.state == SafetyState.ACTIVE:
+        if observed is not None and self.progress is not None:
+            observed = self._mission_step(observed, t, extra)
+        elif observed is not None and self.fsm.state == SafetyState.ACTIVE:
             if observed.distance_to_goal <= env.goal_tolerance:
                 self.goal_reached = True
                 self.fsm.stop()
@@ -395,6 +424,7 @@ class RealTimeAdapter:
             health.gnss_degraded,
             beat,
             overrun,
+            *self._progress_fields(observed),
         )
         self.records.append(rec)
         if self.log is not None:
@@ -403,6 +433,47 @@ class RealTimeAdapter:
             self._log_viz(rec, observed, snap)
         self.k += 1
         return rec
+
+    def _mission_step(self, observed: Observed, t: float, extra: list[Issue]) -> Observed:
+        """Waypoint arrivals and the geofence on the pose estimate (module docstring)."""
+        progress = self.progress
+        x, y = float(observed.result.pose[0]), float(observed.result.pose[1])
+        if progress.breached(x, y):
+            c = progress.clearance(x, y)
+            where = f"{c:.2f} m inside" if c >= 0 else f"{-c:.2f} m outside"
+            detail = f"pose ({x:.2f}, {y:.2f}) {where} the fence, margin {progress.fence_margin} m"
+            extra.append(Issue("geofence", "breach", detail, latching=True))
+            return observed
+        if self.fsm.state != SafetyState.ACTIVE or not progress.update(x, y, t):
+            return observed
+        k, n = progress.index, progress.n
+        left = progress.distance_left(x, y)
+        log.info("waypoint %d of %d reached at t=%.2f s, %.1f m left", k, n, t, left)
+        if self.log is not None:
+            event = {"t": round(t, 6), "reached": k - 1, "waypoint": k, "of": n, "left": left}
+            self.log("mission", t, json.dumps(event, separators=(",", ":")).encode())
+        if progress.complete:
+            self.goal_reached = True
+            self.fsm.stop()
+            return observed
+        self.target = progress.target
+        self._episode_start = True  # a new leg: the policy's memory belongs to the old goal
+        return self._observe_again(observed)
+
+    def _observe_again(self, observed: Observed) -> Observed:
+        """``observed`` with the goal of the new target (same scan, same pose)."""
+        result = observed.result
+        obs = self.builder.retarget(observed.obs, result.pose, self.target)
+        distance = math.dist(self.target, (float(result.pose[0]), float(result.pose[1])))
+        return Observed(obs, result, distance)
+
+    def _progress_fields(self, observed: Observed | None) -> tuple[int | None, float | None]:
+        if self.progress is None:
+            return None, None
+        if observed is None:
+            return self.progress.index, None
+        x, y = float(observed.result.pose[0]), float(observed.result.pose[1])
+        return self.progress.index, self.progress.distance_left(x, y)
 
     def _log_viz(self, rec: TickRecord, observed: Observed, snap: SensorSnapshot) -> None:
         est = observed.result.pose

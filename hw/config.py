@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Literal
 
 from carnav_env.config import CarNavConfig, load_toml
-from carnav_env.validate import invalid, is_number, positive, positive_or_inf
+from carnav_env.validate import invalid, is_number, non_negative, positive, positive_or_inf
 
 
 @dataclass(frozen=True)
@@ -198,6 +198,9 @@ class SafetyConfig:
     """Latch a fault if |φ_cmd − φ_measured| exceeds this for ``steer_tracking_time`` [rad]."""
     steer_tracking_time: float = 0.5
     """See ``steer_tracking_error`` [s]."""
+    fence_margin: float = 2.0
+    """A mission's geofence is breached (a latched fault) when the pose estimate lies less
+    than this far inside it [m]: room for the GNSS error."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -211,6 +214,7 @@ class SafetyConfig:
             degraded_max_time=self.degraded_max_time,
             steer_tracking_time=self.steer_tracking_time,
         )
+        non_negative(o, fence_margin=self.fence_margin)
         positive_or_inf(
             o,
             brake_decel=self.brake_decel,

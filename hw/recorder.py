@@ -153,6 +153,8 @@ class ReplayResult:
     nav_fix: list = field(default_factory=list)
     nmea_fix: list = field(default_factory=list)
     ticks: list[dict] = field(default_factory=list)
+    mission_events: list[dict] = field(default_factory=list)
+    """Waypoint arrivals of a mission run (the adapter's ``mission`` channel)."""
     records: int = 0
     stats: dict[str, Any] = field(default_factory=dict)
 
@@ -214,6 +216,8 @@ def replay(path: str | Path, config=None) -> ReplayResult:
             _collect(nm.fix, res.nmea_fix, seen["nmea"])
         elif rec.channel == "tick":
             res.ticks.append(json.loads(rec.data))
+        elif rec.channel == "mission":
+            res.mission_events.append(json.loads(rec.data))
     res.stats = {
         "lms5xx": lms.stream_stats,
         "gx3_45": gx.stream_stats,

@@ -311,10 +311,12 @@ class RunResult:
     """Outcome of an emulated run."""
 
     reached: bool
-    """The true car centre ended within the goal tolerance of the target."""
+    """The true car centre ended within the goal tolerance of the target (a mission: the
+    adapter completed it and the true car centre ended within the last waypoint's
+    acceptance radius)."""
     collided: bool
     final_distance: float
-    """True distance car centre → target at the end [m]."""
+    """True distance car centre → target (a mission: its last waypoint) at the end [m]."""
     sim_time: float
     """Simulated time of the run [s] (from the first tick)."""
     ticks: int
@@ -333,7 +335,8 @@ def run_lockstep(
     """Drive the adapter tick by tick on a manual clock (see the module docstring).
 
     Stops at ``max_time`` [s], on a collision, once the goal is reached and the car
-    stopped, or when ``until(record)`` is true. ``on_tick(k, t)`` runs before each
+    stopped, on a mission's latched fault (a geofence breach), or when ``until(record)``
+    is true. ``on_tick(k, t)`` runs before each
     tick (fault injection).
     """
     clock = adapter.clock
@@ -356,6 +359,8 @@ def run_lockstep(
             break
         if rec.goal_reached and rec.state == SafetyState.ARMED and rec.command.speed == 0.0:
             break
+        if adapter.progress is not None and rec.state == SafetyState.FAULT:
+            break
     return _result(adapter, vehicle, time.monotonic() - wall0)
 
 
@@ -363,9 +368,15 @@ def _result(
     adapter: RealTimeAdapter, vehicle: EmulatedVehicle, wall: float, t0: float = 0.0
 ) -> RunResult:
     p = vehicle.plant
-    d = p.distance_to_target()
+    if adapter.progress is None:
+        d = p.distance_to_target()
+        reached = d <= adapter.config.env.goal_tolerance and not p.collided
+    else:
+        m = adapter.progress
+        d = math.dist(p.pose[:2], m.waypoints_xy[-1])
+        reached = m.complete and d <= m.radii[-1] and not p.collided
     return RunResult(
-        reached=d <= adapter.config.env.goal_tolerance and not p.collided,
+        reached=reached,
         collided=p.collided,
         final_distance=d,
         sim_time=p.time - t0,
@@ -384,6 +395,8 @@ def run_free(adapter: RealTimeAdapter, vehicle: EmulatedVehicle, max_time: float
 
     def done(rec: TickRecord) -> bool:
         if vehicle.plant.collided:
+            return True
+        if adapter.progress is not None and rec.state == SafetyState.FAULT:
             return True
         return rec.goal_reached and rec.state == SafetyState.ARMED and rec.command.speed == 0.0
 
