@@ -475,6 +475,18 @@ class RealTimeAdapter:
         x, y = float(observed.result.pose[0]), float(observed.result.pose[1])
         return self.progress.index, self.progress.distance_left(x, y)
 
+    def _viz_progress(self, pose: np.ndarray) -> dict[str, Any]:
+        """A mission's ``waypoint``, ``distance_left`` and geodetic position for the recorder."""
+        if self.progress is None:
+            return {}
+        lat, lon, _ = self.progress.mission.to_geodetic(np.asarray(pose, dtype=np.float64)[:2])
+        x, y = float(pose[0]), float(pose[1])
+        return {
+            "waypoint": self.progress.index,
+            "distance_left": self.progress.distance_left(x, y),
+            "geo": (float(lat), float(lon)),
+        }
+
     def _log_viz(self, rec: TickRecord, observed: Observed, snap: SensorSnapshot) -> None:
         est = observed.result.pose
         truth = est if self.truth_pose is None else self.truth_pose()
@@ -490,6 +502,7 @@ class RealTimeAdapter:
             scan_points=observed.result.points,
             crop=observed.result.crop,
             grid=self.builder.perception.grid.probability,
+            **self._viz_progress(truth),
         )
         if rec.action is not None:
             diag = getattr(self.policy, "last_diagnostics", None)

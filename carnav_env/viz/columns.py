@@ -23,7 +23,8 @@ __all__ = ["StepColumns", "set_time", "time_index"]
 
 # columns of the per-step state buffer
 _X, _Y, _TH, _EX, _EY, _ETH, _STEER, _SPEED, _DIST, _REWARD = range(10)
-_NSTATE = 10
+_WP, _LEFT, _LAT, _LON = range(10, 14)  # a mission's progress and the car's lat/lon
+_NSTATE = 14
 
 
 def set_time(stream: rr.RecordingStream, step: int, sim_time: float) -> None:
@@ -57,8 +58,10 @@ class StepColumns:
     (``world/estimate``), the lidar hits in the world and the estimated body frame, the
     observation crop (``local/grid``), the global grid (``world/grid``) and the scalar
     plots (``plots/speed``, ``plots/steer``, ``plots/distance_to_goal``,
-    ``plots/reward``). Image formats are logged when an image's shape changes, at that
-    step, so the rows carry pixels only.
+    ``plots/reward``); on a mission also its progress (``plots/mission``: the active
+    waypoint and the distance left) and the car on the map (``map/car``, geodetic).
+    Image formats are logged when an image's shape changes, at that step, so the rows
+    carry pixels only.
 
     Args:
         stream: The stream the columns go to.
@@ -126,6 +129,9 @@ class StepColumns:
         reward_terms: Mapping[str, float] | None = None,
         scan_points: ArrayLike | None = None,
         crop: ArrayLike | None = None,
+        waypoint: int | None = None,
+        distance_left: float | None = None,
+        geo: tuple[float, float] | None = None,
     ) -> None:
         """Validate and buffer one step at timeline values ``g_step``, ``g_time``.
 
@@ -147,12 +153,19 @@ class StepColumns:
             (_SPEED, "speed", speed),
             (_DIST, "distance_to_goal", distance_to_goal),
             (_REWARD, "reward", reward),
+            (_WP, "waypoint", waypoint),
+            (_LEFT, "distance_left", distance_left),
         ):
             if value is not None:
                 f = float(value)
                 if not math.isfinite(f):
                     raise ValueError(f"{name}={value!r} must be finite")
                 row[col] = f
+        if geo is not None:
+            lat, lon = (float(v) for v in geo)
+            if not (abs(lat) <= 90.0 and abs(lon) <= 180.0):
+                raise ValueError(f"geo={geo!r} must be (lat, lon) in degrees")
+            row[_LAT], row[_LON] = lat, lon
         if scan_points is not None:
             pts = np.array(scan_points, dtype=np.float32)  # a copy: the caller may reuse it
             if pts.ndim != 2 or pts.shape[1] != 2 or not np.isfinite(pts).all():
@@ -328,7 +341,28 @@ class StepColumns:
                 rec.send_columns(
                     path, indexes=idx(ok), columns=rr.Scalars.columns(scalars=st[ok, col])
                 )
+        self._send_mission(st, idx)
         self._send_rewards(n, steps, times, st)
+
+    def _send_mission(self, st: NDArray[np.float64], idx) -> None:  # noqa: ANN001
+        """``plots/mission`` (waypoint, distance left) and ``map/car`` (lat/lon)."""
+        ok = np.isfinite(st[:, _WP])
+        if ok.any():
+            vals = np.column_stack([st[ok, _WP], st[ok, _LEFT]])
+            self.stream.send_columns(
+                "plots/mission",
+                indexes=idx(ok),
+                columns=rr.Scalars.columns(scalars=vals.reshape(-1)).partition(
+                    np.full(int(ok.sum()), 2)
+                ),
+            )
+        ok = np.isfinite(st[:, _LAT])
+        if ok.any():
+            self.stream.send_columns(
+                "map/car",
+                indexes=idx(ok),
+                columns=rr.GeoPoints.columns(positions=st[ok][:, [_LAT, _LON]]),
+            )
 
     def _send_rewards(
         self,

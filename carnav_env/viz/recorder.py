@@ -233,6 +233,9 @@ class EpisodeRecorder:
         crop: ArrayLike | None = None,
         grid: ArrayLike | Callable[[], ArrayLike] | None = None,
         force_grid: bool = False,
+        waypoint: int | None = None,
+        distance_left: float | None = None,
+        geo: tuple[float, float] | None = None,
     ) -> int:
         """Buffer one step of the current episode.
 
@@ -251,6 +254,9 @@ class EpisodeRecorder:
             grid: The global probability of occurrence ``(ny, nx)`` in [0, 1] (row = iy),
                 or a callable returning it; read only when the grid is due.
             force_grid: Log the grid now even if ``grid_every`` steps have not passed.
+            waypoint: A mission's active waypoint (``plots/mission``).
+            distance_left: A mission's distance left [m] (``plots/mission``).
+            geo: The car's (lat, lon) [deg] on the map (``map/car``).
 
         Returns:
             The global ``step`` timeline value of this step.
@@ -289,6 +295,9 @@ class EpisodeRecorder:
             reward_terms=reward_terms,
             scan_points=scan_points,
             crop=crop,
+            waypoint=waypoint,
+            distance_left=distance_left,
+            geo=geo,
         )
         self._last_step = g_step
         self._last_time = g_time

@@ -17,7 +17,14 @@ from carnav_env.config import CarNavConfig
 from carnav_env.viz.diagnostics import FORCE_NAMES
 from carnav_env.viz.shapes import WheelModel, circle, closed, rect, window_corners
 
-__all__ = ["Entities", "GridSpecLike", "LayoutLike", "episode_entities", "static_entities"]
+__all__ = [
+    "Entities",
+    "GridSpecLike",
+    "LayoutLike",
+    "episode_entities",
+    "mission_entities",
+    "static_entities",
+]
 
 Entities = list[tuple[str, rr.AsComponents]]
 """``(entity path, archetype)`` pairs, in logging order."""
@@ -33,6 +40,9 @@ _C_EST = (250, 200, 40, 255)
 _C_HIT = (240, 60, 60, 255)
 _C_TRAJ = (60, 140, 230, 255)
 _C_EXTENT = (90, 90, 110, 255)
+_C_WAYPOINT = (250, 150, 30, 160)
+_C_LEG = (250, 150, 30, 255)
+_C_FENCE = (230, 50, 50, 255)
 _C_FORCES = ((40, 200, 80, 255), (240, 120, 40, 255), (200, 60, 200, 255), (250, 250, 250, 255))
 
 
@@ -194,5 +204,70 @@ def episode_entities(
         ),
         ("world/start", rr.Points2D([[sx, sy]], radii=0.15, colors=[_C_START])),
         *grid,
-        ("episode/info", rr.TextDocument(text, media_type="text/markdown")),
+        *mission_entities(getattr(layout, "mission", None)),
+        ("episode/info", rr.TextDocument(text + mission_text(layout), media_type="text/markdown")),
     ]
+
+
+def mission_entities(mission) -> Entities:  # noqa: ANN001 - a carnav_env.missions.Mission
+    """A mission's waypoints, legs and geofence, in the world and on the map (geodetic).
+
+    ``world/mission/{waypoints,legs,geofence}`` in the tangent plane (each waypoint a disc
+    of its acceptance radius, labelled with its number and name), the same as
+    ``map/mission/…`` in latitude/longitude for rerun's map view, and the series names
+    of ``plots/mission``. Nothing without a mission.
+    """
+    if mission is None:
+        return []
+    xy = np.asarray(mission.waypoints_xy, dtype=np.float64)
+    labels = [f"{k + 1} {w.name}".strip() for k, w in enumerate(mission.waypoints)]
+    radii = np.asarray(mission.acceptance_radii, dtype=np.float64)
+    lat, lon, _ = mission.to_geodetic(xy)
+    path_lat, path_lon, _ = mission.to_geodetic(np.asarray(mission.path_xy))
+    out: Entities = [
+        (
+            "world/mission/waypoints",
+            rr.Points2D(xy, radii=radii, colors=[_C_WAYPOINT], labels=labels),
+        ),
+        ("world/mission/legs", rr.LineStrips2D([mission.path_xy], colors=[_C_LEG], radii=0.08)),
+        (
+            "map/mission/waypoints",
+            rr.GeoPoints(lat_lon=np.column_stack([lat, lon]), radii=radii, colors=[_C_LEG]),
+        ),
+        (
+            "map/mission/legs",
+            rr.GeoLineStrings(
+                lat_lon=[np.column_stack([path_lat, path_lon])], colors=[_C_LEG], radii=1.0
+            ),
+        ),
+        ("plots/mission", rr.SeriesLines(names=["waypoint", "distance left [m]"])),
+    ]
+    if mission.fence_vertices_xy is not None:
+        fence = closed(mission.fence_vertices_xy)
+        f_lat, f_lon = np.array(mission.geofence + (mission.geofence[0],)).T
+        out += [
+            (
+                "world/mission/geofence",
+                rr.LineStrips2D([fence], colors=[_C_FENCE], radii=0.12, labels=["geofence"]),
+            ),
+            (
+                "map/mission/geofence",
+                rr.GeoLineStrings(
+                    lat_lon=[np.column_stack([f_lat, f_lon])], colors=[_C_FENCE], radii=1.0
+                ),
+            ),
+        ]
+    return out
+
+
+def mission_text(layout: LayoutLike) -> str:
+    """The mission lines of ``episode/info`` (empty without a mission)."""
+    m = getattr(layout, "mission", None)
+    if m is None:
+        return ""
+    o = m.origin_point
+    fence = "a geofence" if m.geofence is not None else "no geofence"
+    return (
+        f"* mission {m.name!r}: {len(m.waypoints)} waypoints, {m.length:.1f} m, {fence}; "
+        f"tangent-plane origin {o.lat:.7f}, {o.lon:.7f}, {o.height:.1f} m\n"
+    )

@@ -8,6 +8,7 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from carnav_env.viz.recorder import EpisodeRecorder, RecorderConfig, open_recorder
 
@@ -170,6 +171,11 @@ class RecordEpisode(gym.Wrapper):
         if pose is None:
             raise ValueError("RecordEpisode needs info['pose'] from the env")
         dt = getattr(base.config, "dt", 0.0)
+        mission = getattr(base.layout, "mission", None)
+        geo = None
+        if mission is not None:
+            lat, lon, _ = mission.to_geodetic(np.asarray(pose, dtype=np.float64)[:2])
+            geo = (float(lat), float(lon))
         self.recorder.log_step(
             self._step,
             float(info.get("sim_time", self._step * dt)),
@@ -184,6 +190,9 @@ class RecordEpisode(gym.Wrapper):
             crop=crop,
             grid=grid_obj.probability if grid_obj is not None else None,
             force_grid=final,
+            waypoint=info.get("waypoint_index") if mission is not None else None,
+            distance_left=info.get("distance_left") if mission is not None else None,
+            geo=geo,
         )
         self._logged_step = self._step
 
