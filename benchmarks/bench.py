@@ -27,6 +27,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "benchmarks.speed.perception_bench",
     "benchmarks.speed.hw",
     "benchmarks.speed.codec",
+    "benchmarks.speed.missions",
     "benchmarks.speed.peers",
 )
 """Modules whose ``bench(quick)`` rows ``carnav bench`` prints, in order."""
