@@ -260,7 +260,6 @@ class CarNavEnv(gym.Env):
         if self._mission is None:
             self._goal = self._distance <= cfg.goal_tolerance and not self._collision
             reached = self._goal
-            truncated = False
         else:
             reached = not self._collision and self._advance_mission(cx, cy)
             self._goal = self._mission.complete
@@ -284,7 +283,8 @@ class CarNavEnv(gym.Env):
             if reached:  # progress counts to the waypoint reached, then to the next one
                 self._distance = math.dist((cx, cy), self._target)
             terminated = terminated or self._breach
-            truncated = not terminated and self._sim_time >= self.layout.time_limit
+        limit = self.layout.time_limit
+        truncated = limit is not None and not terminated and self._sim_time >= limit
         return obs, reward, terminated, truncated, self._info(terms)
 
     def render(self) -> np.ndarray | None:
