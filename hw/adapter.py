@@ -28,7 +28,7 @@ waypoint reached moves the target on (and starts a new leg for the policy, SB3's
 ``mission`` channel of the raw log and to :mod:`logging`, and the last one stops the
 vehicle. A pose estimate less than ``safety.fence_margin`` inside the geofence is a
 latching ``geofence:breach`` issue: a commanded stop in the same tick, then FAULT
-(PROTOCOLS §6).
+(docs/PROTOCOLS.md §6).
 
 While the fix is lost the position is dead-reckoned from the last estimate with
 the measured speed and steering and the IMU heading, and handed to the perception

@@ -5,7 +5,7 @@ A mission sets what a hand-written :class:`hw.config.HwConfig` would otherwise f
 the global grid covers (``bounds``: the route and the fence plus a margin) and the first
 target. The adapter (:class:`hw.adapter.RealTimeAdapter` with ``mission=``) then moves
 the target from waypoint to waypoint and latches a fault on a geofence breach
-(PROTOCOLS §6). :func:`track_from_records` and :func:`write_track` turn the ticks' pose
+(docs/PROTOCOLS.md §6). :func:`track_from_records` and :func:`write_track` turn the ticks' pose
 estimates into a GPX track that any GIS opens.
 """
 
