@@ -11,11 +11,13 @@ beam, Amanatides–Woo) and clipped log-odds, each at most once per cell per sca
 ``1 − 1/(1 + e^ℓ)`` (``logodds``); thresholding labels obstacle cells and
 :meth:`OccupancyGrid.clusters` groups them (8-connectivity, §2.4 option B).
 
-Storage is tiled: the extent is cut into 32 × 32-cell tiles that get memory when a
-scan first writes one of their cells, so a kilometre-scale extent costs what the
-laser has reached (about 21 kB per tile), not its bounding box; values never depend
-on the extent beyond where beams are clipped at its edges. :meth:`OccupancyGrid.window`
-reads a world-aligned window of the ``seen`` byte map, for planners.
+Storage is tiled (docs/ALGORITHMS.md §2.1): the extent is cut into 32 × 32-cell tiles
+that get memory when a scan first writes one of their cells, so a kilometre-scale
+extent costs what the laser has reached (about 21 kB per tile), not its bounding box;
+a small extent is one tile, row-major (:func:`~carnav_env.grid_kernels.tile_shifts`).
+Values never depend on the extent beyond where beams are clipped at its edges.
+:meth:`OccupancyGrid.window` reads a world-aligned window of the ``seen`` byte map, for
+planners.
 
 The compiled update and reads live in :mod:`carnav_env.grid_kernels`; they work on
 the grid's public kernel state (:attr:`OccupancyGrid.state`), which is also what the
@@ -44,6 +46,7 @@ from carnav_env.grid_kernels import (
     read_crop,
     read_window_at,
     sample_map,
+    tile_shifts,
     tiles_for,
 )
 from carnav_env.types import ScanPoints
@@ -53,8 +56,10 @@ MAX_GRID_CELLS = 1 << 32
 """Largest logical extent accepted [cells] (its tile index then takes 16 MB; storage
 grows with the tiles the laser reaches, about 21 kB per 32 × 32-cell tile)."""
 
-BYTES_PER_TILE = TILE_CELLS * (4 * 4 + 4 + 1)
-"""Storage of one tile: four int32 counts, a float32 log-odds and a byte per cell."""
+BYTES_PER_CELL = 4 * 4 + 4 + 1
+"""Storage of one cell: four int32 counts, a float32 log-odds and a byte."""
+BYTES_PER_TILE = TILE_CELLS * BYTES_PER_CELL
+"""Storage of one 32 × 32-cell tile (a large extent's)."""
 
 _FARTHEST_CELL = float(1 << 40)
 # A window centre farther than this from the grid [cells] is an error (the cell index
@@ -204,11 +209,13 @@ class OccupancyGrid:
     the number K of scans integrated. Every statistic is kept, so every normalisation
     is available.
 
-    Storage is tiled (:mod:`carnav_env.grid_kernels`): a 32 × 32-cell tile gets memory
-    when a scan first writes one of its cells, so a kilometre-scale extent costs what
-    the laser has reached, not its bounding box. Small extents (≤ :data:`DENSE_TILES`
-    tiles) get every tile at once. For a large extent read a :meth:`window`, not the
-    full-extent arrays.
+    Storage is tiled (:mod:`carnav_env.grid_kernels`, docs/ALGORITHMS.md §2.1): a
+    32 × 32-cell tile gets memory when a scan first writes one of its cells, so a
+    kilometre-scale extent costs what the laser has reached, not its bounding box.
+    Extents of at most :data:`DENSE_TILES` tiles get every tile at once; one whose
+    power-of-two padding fits :data:`~carnav_env.grid_kernels.SINGLE_TILE_CELLS` is a
+    single row-major tile (no tile lookups in the crop and the update). For a large
+    extent read a :meth:`window`, not the full-extent arrays.
 
     Args:
         spec: Grid geometry: the logical extent (cells outside it are never written
@@ -224,6 +231,8 @@ class OccupancyGrid:
         self.spec = spec
         self.cfg = cfg
         forward = cfg.placement == "forward"
+        sx, sy = tile_shifts(spec.nx, spec.ny)
+        self._tile_cells = 1 << (sx + sy)
         self._params = GRID_PARAMS.pack(
             lattice=(spec.x_min, spec.y_min, spec.cell),
             extent=(spec.nx, spec.ny),
@@ -236,8 +245,9 @@ class OccupancyGrid:
             counting=(cfg.min_seen, cfg.min_returns),
             mode=NORMALISATION_CODE[cfg.normalisation],
             reserve=self._reserve(spec, cfg),
+            tile=(sx, sy),
         )
-        self._tiles_shape = (tiles_for(spec.ny), tiles_for(spec.nx))
+        self._tiles_shape = (tiles_for(spec.ny, sy), tiles_for(spec.nx, sx))
         total = self._tiles_shape[0] * self._tiles_shape[1]
         reserve = int(self._params[GRID_PARAMS.start("reserve")])
         self._initial = total if total <= DENSE_TILES else min(total, max(4 * reserve, 64))
@@ -254,15 +264,15 @@ class OccupancyGrid:
     def _allocate(self, capacity: int, old: GridState | None = None) -> None:
         state = GridState(
             tile_index=np.full(self._tiles_shape, -1, dtype=np.int32),
-            counts=np.zeros(capacity * TILE_CELLS * 4, dtype=np.int32),
-            logodds=np.zeros(capacity * TILE_CELLS, dtype=np.float32),
-            seen_bytes=np.zeros(capacity * TILE_CELLS, dtype=np.uint8),
+            counts=np.zeros(capacity * self._tile_cells * 4, dtype=np.int32),
+            logodds=np.zeros(capacity * self._tile_cells, dtype=np.float32),
+            seen_bytes=np.zeros(capacity * self._tile_cells, dtype=np.uint8),
             scans=np.zeros(1, dtype=np.int64),
             tiles=np.zeros(2, dtype=np.int64),
             params=self._params,
         )
         if old is not None:  # keep every tile, in place: the same slots
-            used = int(old.tiles[0]) * TILE_CELLS
+            used = int(old.tiles[0]) * self._tile_cells
             state.tile_index[:] = old.tile_index
             state.counts[: 4 * used] = old.counts[: 4 * used]
             state.logodds[:used] = old.logodds[:used]
@@ -298,7 +308,7 @@ class OccupancyGrid:
     @property
     def capacity(self) -> int:
         """Tiles the pool holds now (it grows by doubling as the laser reaches new tiles)."""
-        return self._state.logodds.shape[0] // TILE_CELLS
+        return self._state.logodds.shape[0] // self._tile_cells
 
     @property
     def nbytes(self) -> int:
@@ -354,7 +364,7 @@ class OccupancyGrid:
         """Zero every count (K = 0) and release the tiles (back to the first pool size)."""
         st = self._state
         if self.capacity == self._initial:
-            used = int(st.tiles[0]) * TILE_CELLS
+            used = int(st.tiles[0]) * self._tile_cells
             st.tile_index[:] = -1
             st.counts[: 4 * used] = 0
             st.logodds[:used] = 0.0
@@ -558,6 +568,7 @@ class OccupancyGrid:
 
 __all__ = [
     "MAX_GRID_CELLS",
+    "BYTES_PER_CELL",
     "BYTES_PER_TILE",
     "DENSE_TILES",
     "NORMALISATION_CODE",

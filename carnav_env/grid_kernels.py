@@ -24,12 +24,11 @@ NORMALISATION_CODE = {"seen": 0, "scans": 1, "logodds": 2}
 """Compiled-kernel code of each probability normalisation."""
 
 TILE_SHIFT = 5
-"""Tiles are 2**TILE_SHIFT cells square."""
+"""Tiles of a large extent are 2**TILE_SHIFT cells square."""
 TILE = 1 << TILE_SHIFT
-"""Side of a tile [cells] (32: 16 m at 0.5 m cells)."""
+"""Side of a large extent's tile [cells] (32: 16 m at 0.5 m cells)."""
 TILE_CELLS = TILE * TILE
-"""Cells per tile."""
-_MASK = TILE - 1
+"""Cells per tile of a large extent."""
 
 GRID_PARAMS = PackedLayout(
     ("lattice", 3),
@@ -39,12 +38,14 @@ GRID_PARAMS = PackedLayout(
     ("counting", 2),
     ("mode", 1),
     ("reserve", 1),
+    ("tile", 2),
 )
 """Blocks of :attr:`GridState.params`: ``lattice`` (x_min, y_min, cell) [m], the
 logical ``extent`` (nx, ny) [cells], ``window`` (L_x/2, L_y/2, o_x) of the local window
 [m], ``logodds`` (l_occ, l_free, l_clip), ``counting`` (min_seen, min_returns),
 ``mode`` (the :data:`NORMALISATION_CODE`) and ``reserve``: the most tiles one scan can
-touch (the window's bounding box), which the pool must have free before a scan."""
+touch (the window's bounding box), which the pool must have free before a scan;
+``tile`` (log2 of the tile's width, log2 of its height) [cells]."""
 
 _LAT = GRID_PARAMS.start("lattice")
 _EXT = GRID_PARAMS.start("extent")
@@ -53,16 +54,20 @@ _LOG = GRID_PARAMS.start("logodds")
 _CNT = GRID_PARAMS.start("counting")
 _MODE = GRID_PARAMS.start("mode")
 _RES = GRID_PARAMS.start("reserve")
+_TILE = GRID_PARAMS.start("tile")
 
 
 class GridState(NamedTuple):
     """Everything the compiled grid code reads and writes (arrays shared with the grid).
 
-    The grid is tiled: the logical extent (nx × ny cells) is cut into tiles of
-    :data:`TILE` × :data:`TILE` cells, and a tile gets storage from the pool the first
-    time a scan writes one of its cells; a cell of a tile without storage reads as
-    never seen (all counts 0). Cell ``(ix, iy)`` of tile ``t`` lives at slot
-    ``t·TILE_CELLS + (iy mod TILE)·TILE + (ix mod TILE)`` of the pool arrays.
+    The grid is tiled (docs/ALGORITHMS.md §2.1): the logical extent (nx × ny cells) is
+    cut into tiles of ``2**sy`` rows × ``2**sx`` columns (``params`` block ``tile``),
+    and a tile gets storage from the pool the first time a scan writes one of its
+    cells; a cell of a tile without storage reads as never seen (all counts 0). Cell
+    ``(ix, iy)`` of tile ``t`` lives at slot
+    ``(t << (sx + sy)) + ((iy mod 2**sy) << sx) + (ix mod 2**sx)`` of the pool arrays.
+    A large extent has :data:`TILE` × :data:`TILE`-cell tiles; a small one is a single
+    tile (:func:`tile_shifts`), so its storage is row-major with a power-of-two stride.
 
     numba types a plain tuple about 1 µs faster than a NamedTuple, so hot callers
     pass ``tuple(state)`` (:attr:`carnav_env.grid.OccupancyGrid.kernel_args`); the
@@ -72,12 +77,12 @@ class GridState(NamedTuple):
     tile_index: NDArray[np.int32]
     """``(nty, ntx)`` pool tile of each tile of the extent, −1 before its first write."""
     counts: NDArray[np.int32]
-    """``(capacity·TILE_CELLS·4,)`` per cell slot: hits (scans with a return), seen
+    """``(capacity·tile cells·4,)`` per cell slot: hits (scans with a return), seen
     (scans that hit or traversed it), returns (every return), stamp = 2·scan + hit flag."""
     logodds: NDArray[np.float32]
-    """``(capacity·TILE_CELLS,)`` clipped log-odds per cell slot."""
+    """``(capacity·tile cells,)`` clipped log-odds per cell slot."""
     seen_bytes: NDArray[np.uint8]
-    """``(capacity·TILE_CELLS,)`` round(255·P) under ``seen`` per cell slot (what the
+    """``(capacity·tile cells,)`` round(255·P) under ``seen`` per cell slot (what the
     crop shows)."""
     scans: NDArray[np.int64]
     """``(1,)`` the number K of scans integrated."""
@@ -88,9 +93,29 @@ class GridState(NamedTuple):
     """Packed constants, blocks :data:`GRID_PARAMS`."""
 
 
-def tiles_for(n: int) -> int:
-    """Tiles covering ``n`` cells along one axis."""
-    return (n + TILE - 1) >> TILE_SHIFT
+SINGLE_TILE_CELLS = 256 * TILE_CELLS
+"""Largest single tile [cells] (about 5.4 MB): an extent whose power-of-two padding
+fits is stored as one tile (row-major), a larger one in :data:`TILE`-cell tiles."""
+
+
+def tile_shifts(nx: int, ny: int) -> tuple[int, int]:
+    """The tile shape ``(sx, sy)`` (log2 of width and height [cells]) of an extent.
+
+    One tile when the extent padded to powers of two (at least :data:`TILE`) has at
+    most :data:`SINGLE_TILE_CELLS` cells: a cell's slot is then ``(iy << sx) + ix``,
+    the crop and the update need no tile lookups (docs/ALGORITHMS.md §2.1). Otherwise
+    :data:`TILE` × :data:`TILE`-cell tiles that get storage on first write.
+    """
+    sx = max(TILE_SHIFT, (int(nx) - 1).bit_length())
+    sy = max(TILE_SHIFT, (int(ny) - 1).bit_length())
+    if 1 << (sx + sy) <= SINGLE_TILE_CELLS:
+        return sx, sy
+    return TILE_SHIFT, TILE_SHIFT
+
+
+def tiles_for(n: int, shift: int = TILE_SHIFT) -> int:
+    """Tiles of ``2**shift`` cells covering ``n`` cells along one axis."""
+    return (n + (1 << shift) - 1) >> shift
 
 
 # --------------------------------------------------------------------------- helpers
@@ -156,11 +181,11 @@ def _seen_byte(cf, b, min_seen, min_returns):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _tile_base(tile_index, tiles, capacity, ix, iy):
+def _tile_base(tile_index, tiles, capacity, ix, iy, sx, sy):
     # First slot of the tile holding cell (ix, iy) (inside the extent), giving the
     # tile storage from the pool on its first write; −1 when the pool is full.
-    tx = np.uint64(ix >> TILE_SHIFT)
-    ty = np.uint64(iy >> TILE_SHIFT)
+    tx = np.uint64(ix >> sx)
+    ty = np.uint64(iy >> sy)
     t = tile_index[ty, tx]
     if t < 0:
         if tiles[0] >= capacity:
@@ -169,16 +194,24 @@ def _tile_base(tile_index, tiles, capacity, ix, iy):
         t = tiles[0]
         tiles[0] = t + 1
         tile_index[ty, tx] = t
-    return t * TILE_CELLS
+    return t << (sx + sy)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _slot(tile_index, ix, iy):
+def _slot(tile_index, ix, iy, sx, sy):
     # Pool slot of cell (ix, iy) (inside the extent), −1 if its tile has no storage.
-    t = tile_index[iy >> TILE_SHIFT, ix >> TILE_SHIFT]
+    t = tile_index[iy >> sy, ix >> sx]
     if t < 0:
         return -1
-    return t * TILE_CELLS + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK)
+    return (t << (sx + sy)) + ((iy & ((1 << sy) - 1)) << sx) + (ix & ((1 << sx) - 1))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tile_shape(params):
+    # (sx, sy, x mask, y mask, cells per tile) of the packed ``tile`` block.
+    sx = int(params[_TILE])
+    sy = int(params[_TILE + 1])
+    return sx, sy, (1 << sx) - 1, (1 << sy) - 1, 1 << (sx + sy)
 
 
 # --------------------------------------------------------------------------- update
@@ -210,7 +243,8 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
     # wrap test of every access, which pays for the tile bookkeeping.
     scans[0] += 1
     scan = scans[0]
-    capacity = lf.shape[0] // TILE_CELLS
+    sx_t, sy_t, mask_x, mask_y, tile_cells = _tile_shape(params)
+    capacity = lf.shape[0] // tile_cells
     # Scalars unpacked once and the arrays used flat: several times faster.
     x_min = params[_LAT]
     y_min = params[_LAT + 1]
@@ -241,10 +275,10 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
             continue
         if not _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off):
             continue
-        base = _tile_base(tile_index, tiles, capacity, ix, iy)
+        base = _tile_base(tile_index, tiles, capacity, ix, iy, sx_t, sy_t)
         if base < 0:
             continue
-        j = np.uint64(base + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK))
+        j = np.uint64(base + ((iy & mask_y) << sx_t) + (ix & mask_x))
         b = np.uint64(4) * j
         cf[b + np.uint64(2)] += 1
         if cf[b + np.uint64(3)] != hit_mark:
@@ -332,10 +366,10 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         u_in = 0.0
         # The cell's place in its tile (lx, ly; slot offset lo) follows the steps; the
         # tile's first slot (base) is looked up at the first write after entering it.
-        lx = ix & _MASK
-        ly = iy & _MASK
-        lo = (ly << TILE_SHIFT) + lx
-        row = sy * TILE
+        lx = ix & mask_x
+        ly = iy & mask_y
+        lo = (ly << sx_t) + lx
+        row = sy << sx_t
         # A beam clipped nowhere near its start begins in the scanner's cell: that
         # tile's first slot is looked up once per scan (start_base), not per beam.
         from_scanner = t0 <= 0.0
@@ -351,7 +385,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                 )
             ):
                 if base < 0:
-                    base = _tile_base(tile_index, tiles, capacity, ix, iy)
+                    base = _tile_base(tile_index, tiles, capacity, ix, iy, sx_t, sy_t)
                     if from_scanner:
                         start_base = base
                 if base >= 0:
@@ -369,9 +403,9 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                 ix += sx
                 lx += sx
                 tmx += tdx
-                if lx & ~_MASK:  # into the next tile along x
-                    lx &= _MASK
-                    lo = (ly << TILE_SHIFT) + lx
+                if lx & ~mask_x:  # into the next tile along x
+                    lx &= mask_x
+                    lo = (ly << sx_t) + lx
                     base = -1
                     from_scanner = False
                 else:
@@ -380,9 +414,9 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                 iy += sy
                 ly += sy
                 tmy += tdy
-                if ly & ~_MASK:  # into the next tile along y
-                    ly &= _MASK
-                    lo = (ly << TILE_SHIFT) + lx
+                if ly & ~mask_y:  # into the next tile along y
+                    ly &= mask_y
+                    lo = (ly << sx_t) + lx
                     base = -1
                     from_scanner = False
                 else:
@@ -445,6 +479,8 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
     cell = params[_LAT + 2]
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
+    sx = int(params[_TILE])
+    sy = int(params[_TILE + 1])
     min_seen = int(params[_CNT])
     min_returns = int(params[_CNT + 1])
     scans = scans_arr[0]
@@ -462,7 +498,7 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
             iy = int(math.floor((by + s * cell * q) * inv))
             p = np.float32(0.0)
             if 0 <= ix < nx and 0 <= iy < ny:
-                j = _slot(tile_index, ix, iy)
+                j = _slot(tile_index, ix, iy, sx, sy)
                 p = _probability(cf, lf, j, mode, min_seen, min_returns, scans)
             elif mode == 2:
                 p = np.float32(0.5)
@@ -473,10 +509,19 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gather_seen(tile_index, p8, x_min, y_min, cell, nx, ny, x, y, c, s, x0, y0, out):
+def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
     # The crop of sample_map under ``seen``, read from the cached bytes p8: same
     # sample positions, same arithmetic. A row whose two ends lie inside the grid
     # (with a margin far above rounding) has every sample inside: no bounds tests.
+    x_min = params[_LAT]
+    y_min = params[_LAT + 1]
+    cell = params[_LAT + 2]
+    nx = int(params[_EXT])
+    ny = int(params[_EXT + 1])
+    sx, sy, mask_x, mask_y, _ = _tile_shape(params)
+    # A single tile with storage (a small extent, docs/ALGORITHMS.md §2.1) is
+    # row-major: slot (iy << sx) + ix, no tile lookup per sample.
+    single = tile_index.size == 1 and tile_index[0, 0] >= 0
     inv = 1.0 / cell
     rows = out.shape[1]
     cols = out.shape[2]
@@ -492,19 +537,25 @@ def _gather_seen(tile_index, p8, x_min, y_min, cell, nx, ny, x, y, c, s, x0, y0,
         gx1 = (bx + c * cell * last) * inv
         gy1 = (by + s * cell * last) * inv
         o = r * cols
-        if (
+        inside = (
             min(gx0, gx1) > 1e-6
             and max(gx0, gx1) < nx - 1e-6
             and min(gy0, gy1) > 1e-6
             and max(gy0, gy1) < ny - 1e-6
-        ):
+        )
+        if inside and single:
             for q in range(cols):
                 ix = int((bx + c * cell * q) * inv)
                 iy = int((by + s * cell * q) * inv)
-                t = tile_index[np.uint64(iy >> TILE_SHIFT), np.uint64(ix >> TILE_SHIFT)]
+                of[o + q] = p8[np.uint64((iy << sx) + ix)]
+        elif inside:
+            for q in range(cols):
+                ix = int((bx + c * cell * q) * inv)
+                iy = int((by + s * cell * q) * inv)
+                t = tile_index[np.uint64(iy >> sy), np.uint64(ix >> sx)]
                 v = np.uint8(0)
                 if t >= 0:
-                    v = p8[np.uint64(t * TILE_CELLS + ((iy & _MASK) << TILE_SHIFT) + (ix & _MASK))]
+                    v = p8[np.uint64((t << (sx + sy)) + ((iy & mask_y) << sx) + (ix & mask_x))]
                 of[o + q] = v
         else:
             for q in range(cols):
@@ -512,7 +563,7 @@ def _gather_seen(tile_index, p8, x_min, y_min, cell, nx, ny, x, y, c, s, x0, y0,
                 iy = int(math.floor((by + s * cell * q) * inv))
                 v = np.uint8(0)
                 if 0 <= ix < nx and 0 <= iy < ny:
-                    j = _slot(tile_index, ix, iy)
+                    j = _slot(tile_index, ix, iy, sx, sy)
                     if j >= 0:
                         v = p8[j]
                 of[o + q] = v
@@ -537,11 +588,7 @@ def read_crop(state, x, y, c, s, out):
     h = -0.5 * out.shape[1] * cell
     mode = int(params[_MODE])
     if mode == 0:
-        nx = int(params[_EXT])
-        ny = int(params[_EXT + 1])
-        x_min = params[_LAT]
-        y_min = params[_LAT + 1]
-        _gather_seen(tile_index, seen_bytes, x_min, y_min, cell, nx, ny, x, y, c, s, h, h, out)
+        _gather_seen(tile_index, seen_bytes, params, x, y, c, s, h, h, out)
     else:
         no_f32 = np.empty((0, 0), dtype=np.float32)
         sample_map(state, x, y, c, s, h, h, mode, out, no_f32)
@@ -583,6 +630,7 @@ def read_window(state, ix0, iy0, out):
     tile_index, _, _, p8, _, _, params = state
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
+    sx, sy, _, mask_y, _ = _tile_shape(params)
     rows = out.shape[0]
     cols = out.shape[1]
     of = out.reshape(rows * cols)
@@ -605,14 +653,14 @@ def read_window(state, ix0, iy0, out):
         for q in range(q_hi, cols):
             of[np.uint64(o + q)] = 0
         iy = iy0 + r
-        ty = iy >> TILE_SHIFT
-        row_off = (iy & _MASK) << TILE_SHIFT
-        for tx in range((ix0 + q_lo) >> TILE_SHIFT, ((ix0 + q_hi - 1) >> TILE_SHIFT) + 1):
+        ty = iy >> sy
+        row_off = (iy & mask_y) << sx
+        for tx in range((ix0 + q_lo) >> sx, ((ix0 + q_hi - 1) >> sx) + 1):
             t = tile_index[np.uint64(ty), np.uint64(tx)]
-            qa = max(q_lo, (tx << TILE_SHIFT) - ix0)
-            qb = min(q_hi, ((tx + 1) << TILE_SHIFT) - ix0)
+            qa = max(q_lo, (tx << sx) - ix0)
+            qb = min(q_hi, ((tx + 1) << sx) - ix0)
             if t >= 0:  # copy this tile's part of the row
-                src = t * TILE_CELLS + row_off + ix0 - (tx << TILE_SHIFT)
+                src = (t << (sx + sy)) + row_off + ix0 - (tx << sx)
                 for q in range(qa, qb):
                     of[np.uint64(o + q)] = p8[np.uint64(src + q)]
             else:  # a tile never written: unknown
@@ -642,18 +690,19 @@ def dense_field(state, field, out):
     tile_index, cf, lf, p8, _, _, params = state
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
+    sx, sy, _, _, _ = _tile_shape(params)
     of = out.reshape(nx * ny)
     of[:] = 0
     for ty in range(tile_index.shape[0]):
-        h = min(TILE, ny - (ty << TILE_SHIFT))
+        h = min(1 << sy, ny - (ty << sy))
         for tx in range(tile_index.shape[1]):
             t = tile_index[ty, tx]
             if t < 0:
                 continue
-            w = min(TILE, nx - (tx << TILE_SHIFT))
+            w = min(1 << sx, nx - (tx << sx))
             for ly in range(h):
-                o = ((ty << TILE_SHIFT) + ly) * nx + (tx << TILE_SHIFT)
-                j = t * TILE_CELLS + (ly << TILE_SHIFT)
+                o = ((ty << sy) + ly) * nx + (tx << sx)
+                j = (t << (sx + sy)) + (ly << sx)
                 for lx in range(w):
                     # Unsigned indices: no negative-index wrap test (see read_window).
                     d = np.uint64(o + lx)
@@ -670,8 +719,10 @@ __all__ = [
     "TILE_SHIFT",
     "TILE",
     "TILE_CELLS",
+    "SINGLE_TILE_CELLS",
     "GRID_PARAMS",
     "GridState",
+    "tile_shifts",
     "tiles_for",
     "integrate_scan",
     "sample_map",

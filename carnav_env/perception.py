@@ -335,6 +335,8 @@ def _pipeline_kernel(  # noqa: D103
     # Returns (status, npts, x, y, θ, grow): status −1 is success, −2 a fix beyond the
     # tangent plane's max_distance, b >= 0 an invalid range in beam b; grow asks for a
     # bigger tile pool before the next scan (OccupancyGrid.ensure_capacity).
+    # numba's cache keys on this file only: a change to the grid kernels' storage
+    # (docs/ALGORITHMS.md §2.1) must touch this file too, or a stale build runs.
     n = ranges.shape[0]
     rot = _rotation_tuple(roll, pitch, yaw)
     e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_PLANE:_ANTENNA])

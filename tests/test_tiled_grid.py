@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from carnav_env.config import CarNavConfig, GridConfig, LidarConfig
-from carnav_env.grid import BYTES_PER_TILE, DENSE_TILES, GridSpec, OccupancyGrid
-from carnav_env.grid_kernels import TILE, read_window, window_origin
+from carnav_env.grid import BYTES_PER_CELL, BYTES_PER_TILE, DENSE_TILES, GridSpec, OccupancyGrid
+from carnav_env.grid_kernels import TILE, read_window, tile_shifts, window_origin
 from carnav_env.perception import PerceptionPipeline, scan_to_world
 from carnav_env.raycast import WorldGeometry
 from carnav_env.sensors import gnss_fix, imu_attitude, lidar_scan
@@ -151,3 +151,48 @@ def test_window_reads_the_seen_bytes_at_any_centre(placement):
     for bad in ((np.nan, 0.0), (0.0, np.inf), (1e300, 0.0)):
         with pytest.raises(ValueError, match="centre"):
             grid.window(bad, 8)
+
+
+def test_a_small_extent_is_one_row_major_tile_with_the_tiled_values():
+    """A small extent is stored as one row-major tile (power-of-two stride, no tile
+    lookups); a large extent on the same lattice in 32 × 32-cell tiles. The same scans
+    give the same counts, bytes, crops (every normalisation), local views and windows."""
+    cfg = CarNavConfig(grid=GridConfig(min_seen=2))
+    rng = np.random.default_rng(5)
+    s = np.linspace(0.0, 2.0 * np.pi, 160)
+    poses = np.stack([8.0 * np.cos(s), 4.0 * np.sin(s), s + 0.5 * np.pi], axis=1)
+    circles = np.column_stack([rng.uniform(-35, 35, (80, 2)), rng.uniform(0.3, 1.5, 80)])
+    world = WorldGeometry(circles=circles)
+    small = GridSpec(-60.0, -30.0, 0.5, 240, 120)  # padded to 256 × 128 cells: one tile
+    dx, dy = 1000, 700
+    large = GridSpec(small.x_min - dx * 0.5, small.y_min - dy * 0.5, 0.5, 3000, 2500)
+    assert tile_shifts(small.nx, small.ny) == (8, 7) and tile_shifts(3000, 2500) == (5, 5)
+    a, b = OccupancyGrid(small, cfg.grid), OccupancyGrid(large, cfg.grid)
+    assert a.state.tile_index.shape == (1, 1) and a.capacity == 1
+    assert a.state.seen_bytes.shape == (256 * 128,)
+    for k, pose in enumerate(poses):
+        scan = scan_to_world(lidar_scan(pose, world, cfg.lidar), pose, cfg.lidar, cfg.vehicle)
+        a.update(scan, pose)
+        b.update(scan, pose)
+        if k % 7 == 0:
+            for norm in ("seen", "scans", "logodds"):
+                assert np.array_equal(
+                    a.crop(pose, normalisation=norm), b.crop(pose, normalisation=norm)
+                )
+            assert np.array_equal(a.local_view(pose), b.local_view(pose))
+            win_a, win_b = a.window(pose, 129), b.window(pose, 129)
+            assert np.array_equal(win_a.data, win_b.data) and win_a.x0 == win_b.x0
+    assert a.tiles_in_use == 1 and a.state.tiles[1] == 0
+    sub = np.s_[dy : dy + small.ny, dx : dx + small.nx]
+    for name in ("hits", "seen", "returns", "logodds", "seen_bytes"):
+        big = getattr(b, name)
+        assert np.array_equal(big[sub], getattr(a, name)), name
+        big[sub] = 0
+        assert not big.any(), name  # the windows stayed inside the small extent
+    assert a.hits.sum() > 1000 and a.seen_bytes.max() == 255
+    # Windows reaching past the small extent read 0 there, as the tiled one's unwritten cells.
+    for centre in ((-58.0, -28.0), (59.0, 29.0), (-200.0, 0.0)):
+        assert np.array_equal(a.window(centre, 64).data, b.window(centre, 64).data)
+    assert a.nbytes == 256 * 128 * BYTES_PER_CELL + a.state.tile_index.nbytes
+    a.reset()
+    assert a.tiles_in_use == 0 and a.capacity == 1 and not a.seen.any()
