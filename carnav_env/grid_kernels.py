@@ -238,6 +238,16 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         True when fewer than ``reserve`` tiles are left free: the caller must grow the
         pool (:meth:`carnav_env.grid.OccupancyGrid.ensure_capacity`) before the next scan.
     """
+    if state[0].size == 1:  # one row-major tile: no tile crossings to follow
+        return _integrate(state, x, y, c, s, ox, oy, pts, free, False)
+    return _integrate(state, x, y, c, s, ox, oy, pts, free, True)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
+    # The body of integrate_scan. ``tiled`` is a constant at each call: False
+    # compiles the walk of a single row-major tile (slot (iy << sx) + ix, no tile
+    # crossings), True that of TILE × TILE-cell tiles.
     tile_index, cf, lf, pf, scans, tiles, params = state
     # Slots are indexed as unsigned integers: numba then drops the negative-index
     # wrap test of every access, which pays for the tile bookkeeping.
@@ -366,8 +376,8 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         u_in = 0.0
         # The cell's place in its tile (lx, ly; slot offset lo) follows the steps; the
         # tile's first slot (base) is looked up at the first write after entering it.
-        lx = ix & mask_x
-        ly = iy & mask_y
+        lx = ix & mask_x if tiled else ix
+        ly = iy & mask_y if tiled else iy
         lo = (ly << sx_t) + lx
         row = sy << sx_t
         # A beam clipped nowhere near its start begins in the scanner's cell: that
@@ -403,7 +413,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                 ix += sx
                 lx += sx
                 tmx += tdx
-                if lx & ~mask_x:  # into the next tile along x
+                if tiled and lx & ~mask_x:  # into the next tile along x
                     lx &= mask_x
                     lo = (ly << sx_t) + lx
                     base = -1
@@ -414,7 +424,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
                 iy += sy
                 ly += sy
                 tmy += tdy
-                if ly & ~mask_y:  # into the next tile along y
+                if tiled and ly & ~mask_y:  # into the next tile along y
                     ly &= mask_y
                     lo = (ly << sx_t) + lx
                     base = -1
