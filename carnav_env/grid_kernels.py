@@ -67,7 +67,8 @@ class GridState(NamedTuple):
     ``(ix, iy)`` of tile ``t`` lives at slot
     ``(t << (sx + sy)) + ((iy mod 2**sy) << sx) + (ix mod 2**sx)`` of the pool arrays.
     A large extent has :data:`TILE` × :data:`TILE`-cell tiles; a small one is a single
-    tile (:func:`tile_shifts`), so its storage is row-major with a power-of-two stride.
+    tile (:func:`tile_shifts`) that the grid gives storage (slot 0) from the start, so
+    its storage is row-major with a power-of-two stride.
 
     numba types a plain tuple about 1 µs faster than a NamedTuple, so hot callers
     pass ``tuple(state)`` (:attr:`carnav_env.grid.OccupancyGrid.kernel_args`); the
@@ -238,7 +239,8 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         True when fewer than ``reserve`` tiles are left free: the caller must grow the
         pool (:meth:`carnav_env.grid.OccupancyGrid.ensure_capacity`) before the next scan.
     """
-    if state[0].size == 1:  # one row-major tile: no tile crossings to follow
+    tile_index = state[0]
+    if tile_index.size == 1 and tile_index[0, 0] == 0:  # one row-major tile, slot 0
         return _integrate(state, x, y, c, s, ox, oy, pts, free, False)
     return _integrate(state, x, y, c, s, ox, oy, pts, free, True)
 
@@ -246,8 +248,9 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
 @numba.njit(cache=True, nogil=True, inline="always")
 def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
     # The body of integrate_scan. ``tiled`` is a constant at each call: False
-    # compiles the walk of a single row-major tile (slot (iy << sx) + ix, no tile
-    # crossings), True that of TILE × TILE-cell tiles.
+    # compiles the walk of a single row-major tile that has storage at slot 0
+    # (cell slot (iy << sx) + ix: no tile lookups, no crossings), True that of tiles
+    # that get storage on first write.
     tile_index, cf, lf, pf, scans, tiles, params = state
     # Slots are indexed as unsigned integers: numba then drops the negative-index
     # wrap test of every access, which pays for the tile bookkeeping.
@@ -285,7 +288,7 @@ def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
             continue
         if not _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off):
             continue
-        base = _tile_base(tile_index, tiles, capacity, ix, iy, sx_t, sy_t)
+        base = _tile_base(tile_index, tiles, capacity, ix, iy, sx_t, sy_t) if tiled else 0
         if base < 0:
             continue
         j = np.uint64(base + ((iy & mask_y) << sx_t) + (ix & mask_x))
@@ -383,7 +386,7 @@ def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
         # A beam clipped nowhere near its start begins in the scanner's cell: that
         # tile's first slot is looked up once per scan (start_base), not per beam.
         from_scanner = t0 <= 0.0
-        base = start_base if from_scanner else -1
+        base = (start_base if from_scanner else -1) if tiled else 0
         for _ in range(nsteps + 1):
             u_out = tmx if tmx < tmy else tmy
             if (
@@ -529,9 +532,9 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
     sx, sy, mask_x, mask_y, _ = _tile_shape(params)
-    # A single tile with storage (a small extent, docs/ALGORITHMS.md §2.1) is
-    # row-major: slot (iy << sx) + ix, no tile lookup per sample.
-    single = tile_index.size == 1 and tile_index[0, 0] >= 0
+    # A single tile with storage at slot 0 (a small extent, docs/ALGORITHMS.md §2.1)
+    # is row-major: slot (iy << sx) + ix, no tile lookup per sample.
+    single = tile_index.size == 1 and tile_index[0, 0] == 0
     inv = 1.0 / cell
     rows = out.shape[1]
     cols = out.shape[2]

@@ -168,7 +168,7 @@ def test_a_small_extent_is_one_row_major_tile_with_the_tiled_values():
     large = GridSpec(small.x_min - dx * 0.5, small.y_min - dy * 0.5, 0.5, 3000, 2500)
     assert tile_shifts(small.nx, small.ny) == (8, 7) and tile_shifts(3000, 2500) == (5, 5)
     a, b = OccupancyGrid(small, cfg.grid), OccupancyGrid(large, cfg.grid)
-    assert a.state.tile_index.shape == (1, 1) and a.capacity == 1
+    assert a.state.tile_index.shape == (1, 1) and a.capacity == 1 and a.tiles_in_use == 1
     assert a.state.seen_bytes.shape == (256 * 128,)
     for k, pose in enumerate(poses):
         scan = scan_to_world(lidar_scan(pose, world, cfg.lidar), pose, cfg.lidar, cfg.vehicle)
@@ -195,4 +195,4 @@ def test_a_small_extent_is_one_row_major_tile_with_the_tiled_values():
         assert np.array_equal(a.window(centre, 64).data, b.window(centre, 64).data)
     assert a.nbytes == 256 * 128 * BYTES_PER_CELL + a.state.tile_index.nbytes
     a.reset()
-    assert a.tiles_in_use == 0 and a.capacity == 1 and not a.seen.any()
+    assert a.tiles_in_use == 1 and a.capacity == 1 and a.scans == 0 and not a.seen.any()
