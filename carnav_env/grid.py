@@ -214,8 +214,7 @@ class OccupancyGrid:
     kilometre-scale extent costs what the laser has reached, not its bounding box.
     Extents of at most :data:`DENSE_TILES` tiles get every tile at once; one whose
     power-of-two padding fits :data:`~carnav_env.grid_kernels.SINGLE_TILE_CELLS` is a
-    single row-major tile with storage from the start (no tile lookups in the crop
-    and the update). For a large
+    single row-major tile (no tile lookups in the crop and the update). For a large
     extent read a :meth:`window`, not the full-extent arrays.
 
     Args:
@@ -280,17 +279,8 @@ class OccupancyGrid:
             state.seen_bytes[:used] = old.seen_bytes[:used]
             state.scans[:] = old.scans
             state.tiles[:] = old.tiles
-        self._claim_single_tile(state)
         self._state = state
         self._args = tuple(state)
-
-    @staticmethod
-    def _claim_single_tile(state: GridState) -> None:
-        # A small extent's one row-major tile has storage from the start: its walk and
-        # crop then never look the tile up (docs/ALGORITHMS.md §2.1).
-        if state.tile_index.size == 1:
-            state.tile_index[0, 0] = 0
-            state.tiles[0] = 1
 
     @property
     def state(self) -> GridState:
@@ -312,7 +302,7 @@ class OccupancyGrid:
 
     @property
     def tiles_in_use(self) -> int:
-        """Tiles that have storage (a scan wrote one of their cells; a single tile always)."""
+        """Tiles that have storage (a scan wrote one of their cells; a single tile: a scan ran)."""
         return int(self._state.tiles[0])
 
     @property
@@ -381,7 +371,6 @@ class OccupancyGrid:
             st.seen_bytes[:used] = 0
             st.scans[0] = 0
             st.tiles[:] = 0
-            self._claim_single_tile(st)
         else:
             self._allocate(self._initial)
 

@@ -66,9 +66,9 @@ class GridState(NamedTuple):
     cells; a cell of a tile without storage reads as never seen (all counts 0). Cell
     ``(ix, iy)`` of tile ``t`` lives at slot
     ``(t << (sx + sy)) + ((iy mod 2**sy) << sx) + (ix mod 2**sx)`` of the pool arrays.
-    A large extent has :data:`TILE` × :data:`TILE`-cell tiles; a small one is a single
-    tile (:func:`tile_shifts`) that the grid gives storage (slot 0) from the start, so
-    its storage is row-major with a power-of-two stride.
+    An extent of several tiles has :data:`TILE` × :data:`TILE`-cell tiles; a small one
+    is a single tile (:func:`tile_shifts`), row-major with a power-of-two stride, that
+    gets its storage (slot 0) at the first scan.
 
     numba types a plain tuple about 1 µs faster than a NamedTuple, so hot callers
     pass ``tuple(state)`` (:attr:`carnav_env.grid.OccupancyGrid.kernel_args`); the
@@ -239,24 +239,39 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         True when fewer than ``reserve`` tiles are left free: the caller must grow the
         pool (:meth:`carnav_env.grid.OccupancyGrid.ensure_capacity`) before the next scan.
     """
-    tile_index = state[0]
-    if tile_index.size == 1 and tile_index[0, 0] == 0:  # one row-major tile, slot 0
+    tile_index, _, lf, _, _, tiles, params = state
+    sx, sy, _, _, tile_cells = _tile_shape(params)
+    if tile_index.size == 1:  # one row-major tile: storage at slot 0 from the first scan
+        if tile_index[0, 0] < 0:
+            if lf.shape[0] < tile_cells:
+                raise ValueError("integrate_scan: the state has no storage for its tile")
+            tile_index[0, 0] = 0
+            tiles[0] = 1
         return _integrate(state, x, y, c, s, ox, oy, pts, free, False)
+    if sx != TILE_SHIFT or sy != TILE_SHIFT:
+        raise ValueError("integrate_scan: tiles of a multi-tile extent must be TILE square")
     return _integrate(state, x, y, c, s, ox, oy, pts, free, True)
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
     # The body of integrate_scan. ``tiled`` is a constant at each call: False
-    # compiles the walk of a single row-major tile that has storage at slot 0
-    # (cell slot (iy << sx) + ix: no tile lookups, no crossings), True that of tiles
-    # that get storage on first write.
+    # compiles the walk of a single row-major tile with storage at slot 0 (cell slot
+    # (iy << sx) + ix: no tile lookups, no crossings), True that of TILE × TILE-cell
+    # tiles (constant shifts and masks) that get storage on first write.
     tile_index, cf, lf, pf, scans, tiles, params = state
     # Slots are indexed as unsigned integers: numba then drops the negative-index
     # wrap test of every access, which pays for the tile bookkeeping.
     scans[0] += 1
     scan = scans[0]
-    sx_t, sy_t, mask_x, mask_y, tile_cells = _tile_shape(params)
+    if tiled:
+        sx_t = TILE_SHIFT
+        sy_t = TILE_SHIFT
+        mask_x = TILE - 1
+        mask_y = TILE - 1
+        tile_cells = TILE_CELLS
+    else:
+        sx_t, sy_t, mask_x, mask_y, tile_cells = _tile_shape(params)
     capacity = lf.shape[0] // tile_cells
     # Scalars unpacked once and the arrays used flat: several times faster.
     x_min = params[_LAT]
@@ -531,10 +546,14 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
     cell = params[_LAT + 2]
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
-    sx, sy, mask_x, mask_y, _ = _tile_shape(params)
-    # A single tile with storage at slot 0 (a small extent, docs/ALGORITHMS.md §2.1)
-    # is row-major: slot (iy << sx) + ix, no tile lookup per sample.
-    single = tile_index.size == 1 and tile_index[0, 0] == 0
+    sx, sy, _, _, _ = _tile_shape(params)
+    # A single tile (a small extent, docs/ALGORITHMS.md §2.1) is row-major: slot
+    # (iy << sx) + ix, no tile lookup per sample; before the first scan it has no
+    # storage and every sample is unknown. Several tiles are TILE × TILE cells.
+    single = tile_index.size == 1
+    if single and tile_index[0, 0] < 0:
+        out[:] = 0
+        return
     inv = 1.0 / cell
     rows = out.shape[1]
     cols = out.shape[2]
@@ -565,10 +584,11 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
             for q in range(cols):
                 ix = int((bx + c * cell * q) * inv)
                 iy = int((by + s * cell * q) * inv)
-                t = tile_index[np.uint64(iy >> sy), np.uint64(ix >> sx)]
+                t = tile_index[np.uint64(iy >> TILE_SHIFT), np.uint64(ix >> TILE_SHIFT)]
                 v = np.uint8(0)
                 if t >= 0:
-                    v = p8[np.uint64((t << (sx + sy)) + ((iy & mask_y) << sx) + (ix & mask_x))]
+                    j = t * TILE_CELLS + ((iy & (TILE - 1)) << TILE_SHIFT) + (ix & (TILE - 1))
+                    v = p8[np.uint64(j)]
                 of[o + q] = v
         else:
             for q in range(cols):

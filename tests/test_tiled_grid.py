@@ -10,7 +10,14 @@ import pytest
 
 from carnav_env.config import CarNavConfig, GridConfig, LidarConfig
 from carnav_env.grid import BYTES_PER_CELL, BYTES_PER_TILE, DENSE_TILES, GridSpec, OccupancyGrid
-from carnav_env.grid_kernels import TILE, read_window, tile_shifts, window_origin
+from carnav_env.grid_kernels import (
+    GRID_PARAMS,
+    TILE,
+    integrate_scan,
+    read_window,
+    tile_shifts,
+    window_origin,
+)
 from carnav_env.perception import PerceptionPipeline, scan_to_world
 from carnav_env.raycast import WorldGeometry
 from carnav_env.sensors import gnss_fix, imu_attitude, lidar_scan
@@ -168,7 +175,8 @@ def test_a_small_extent_is_one_row_major_tile_with_the_tiled_values():
     large = GridSpec(small.x_min - dx * 0.5, small.y_min - dy * 0.5, 0.5, 3000, 2500)
     assert tile_shifts(small.nx, small.ny) == (8, 7) and tile_shifts(3000, 2500) == (5, 5)
     a, b = OccupancyGrid(small, cfg.grid), OccupancyGrid(large, cfg.grid)
-    assert a.state.tile_index.shape == (1, 1) and a.capacity == 1 and a.tiles_in_use == 1
+    assert a.state.tile_index.shape == (1, 1) and a.capacity == 1 and a.tiles_in_use == 0
+    assert not a.crop(poses[0]).any()  # no storage before the first scan: unknown
     assert a.state.seen_bytes.shape == (256 * 128,)
     for k, pose in enumerate(poses):
         scan = scan_to_world(lidar_scan(pose, world, cfg.lidar), pose, cfg.lidar, cfg.vehicle)
@@ -195,4 +203,28 @@ def test_a_small_extent_is_one_row_major_tile_with_the_tiled_values():
         assert np.array_equal(a.window(centre, 64).data, b.window(centre, 64).data)
     assert a.nbytes == 256 * 128 * BYTES_PER_CELL + a.state.tile_index.nbytes
     a.reset()
-    assert a.tiles_in_use == 1 and a.capacity == 1 and a.scans == 0 and not a.seen.any()
+    assert a.tiles_in_use == 0 and a.capacity == 1 and a.scans == 0 and not a.seen.any()
+
+
+def test_integrate_scan_refuses_a_state_whose_storage_does_not_fit_its_tiles():
+    """A hand-built state without storage for its single tile, or with several tiles of
+    another shape than TILE square, is refused instead of written out of bounds."""
+    cfg = CarNavConfig()
+    grid = OccupancyGrid(GridSpec(-20.0, -20.0, 0.5, 80, 80), cfg.grid)
+    st = grid.state
+    pose = np.array([0.0, 0.0, 0.3])
+    scan = scan_to_world(lidar_scan(pose, WorldGeometry(), cfg.lidar), pose, cfg.lidar, cfg.vehicle)
+    args = (*pose[:2], math.cos(0.3), math.sin(0.3), *scan.origin, scan.points, scan.free_ends)
+    starved = st._replace(
+        counts=st.counts[:0], logodds=st.logodds[:0], seen_bytes=st.seen_bytes[:0]
+    )
+    with pytest.raises(ValueError, match="no storage for its tile"):
+        integrate_scan(starved, *args)
+    params = st.params.copy()
+    params[GRID_PARAMS.start("tile")] = 6
+    odd = st._replace(tile_index=np.full((2, 2), -1, dtype=np.int32), params=params)
+    with pytest.raises(ValueError, match="TILE square"):
+        integrate_scan(odd, *args)
+    assert grid.scans == 0 and not grid.seen.any()  # the grid itself is untouched
+    integrate_scan(st, *args)
+    assert grid.scans == 1 and grid.tiles_in_use == 1 and grid.seen.any()
