@@ -1,10 +1,12 @@
-"""The occupancy grid's compiled state and entry points (docs/ALGORITHMS.md §2.2–2.3).
+"""The occupancy grid's compiled entry points (docs/ALGORITHMS.md §2.1–2.3).
 
-:class:`GridState` holds every array the compiled code reads and writes;
-:data:`GRID_PARAMS` names the blocks of its packed constants. The entry points
-:func:`integrate_scan`, :func:`read_crop` and :func:`sample_map` take a state and
-are what :class:`carnav_env.grid.OccupancyGrid` and the perception pipeline's
-one-call step both run, so neither needs to know how the grid stores its cells.
+They work on a :class:`~carnav_env.grid_storage.GridState` (every array the compiled
+code reads and writes, its storage described in :mod:`carnav_env.grid_storage`, whose
+names are re-exported here); :data:`GRID_PARAMS` names the blocks of its packed
+constants. The entry points :func:`integrate_scan`, :func:`read_crop` and
+:func:`sample_map` take a state and are what :class:`carnav_env.grid.OccupancyGrid`
+and the perception pipeline's one-call step both run, so neither needs to know how
+the grid stores its cells.
 
 Hot parts are numba kernels (``cache=True``, no fastmath).
 """
@@ -12,40 +14,24 @@ Hot parts are numba kernels (``cache=True``, no fastmath).
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
 
-from carnav_env.types import PackedLayout
-
-NORMALISATION_CODE = {"seen": 0, "scans": 1, "logodds": 2}
-"""Compiled-kernel code of each probability normalisation."""
-
-TILE_SHIFT = 5
-"""Tiles of a large extent are 2**TILE_SHIFT cells square."""
-TILE = 1 << TILE_SHIFT
-"""Side of a large extent's tile [cells] (32: 16 m at 0.5 m cells)."""
-TILE_CELLS = TILE * TILE
-"""Cells per tile of a large extent."""
-
-GRID_PARAMS = PackedLayout(
-    ("lattice", 3),
-    ("extent", 2),
-    ("window", 3),
-    ("logodds", 3),
-    ("counting", 2),
-    ("mode", 1),
-    ("reserve", 1),
-    ("tile", 2),
+from carnav_env.grid_storage import (
+    GRID_PARAMS,
+    NORMALISATION_CODE,
+    SINGLE_TILE_CELLS,
+    TILE,
+    TILE_CELLS,
+    TILE_SHIFT,
+    GridState,
+    cell_slot,
+    tile_base,
+    tile_shape,
+    tile_shifts,
+    tiles_for,
 )
-"""Blocks of :attr:`GridState.params`: ``lattice`` (x_min, y_min, cell) [m], the
-logical ``extent`` (nx, ny) [cells], ``window`` (L_x/2, L_y/2, o_x) of the local window
-[m], ``logodds`` (l_occ, l_free, l_clip), ``counting`` (min_seen, min_returns),
-``mode`` (the :data:`NORMALISATION_CODE`) and ``reserve``: the most tiles one scan can
-touch (the window's bounding box), which the pool must have free before a scan;
-``tile`` (log2 of the tile's width, log2 of its height) [cells]."""
 
 _LAT = GRID_PARAMS.start("lattice")
 _EXT = GRID_PARAMS.start("extent")
@@ -54,69 +40,6 @@ _LOG = GRID_PARAMS.start("logodds")
 _CNT = GRID_PARAMS.start("counting")
 _MODE = GRID_PARAMS.start("mode")
 _RES = GRID_PARAMS.start("reserve")
-_TILE = GRID_PARAMS.start("tile")
-
-
-class GridState(NamedTuple):
-    """Everything the compiled grid code reads and writes (arrays shared with the grid).
-
-    The grid is tiled (docs/ALGORITHMS.md §2.1): the logical extent (nx × ny cells) is
-    cut into tiles of ``2**sy`` rows × ``2**sx`` columns (``params`` block ``tile``),
-    and a tile gets storage from the pool the first time a scan writes one of its
-    cells; a cell of a tile without storage reads as never seen (all counts 0). Cell
-    ``(ix, iy)`` of tile ``t`` lives at slot
-    ``(t << (sx + sy)) + ((iy mod 2**sy) << sx) + (ix mod 2**sx)`` of the pool arrays.
-    An extent of several tiles has :data:`TILE` × :data:`TILE`-cell tiles; a small one
-    is a single tile (:func:`tile_shifts`), row-major with a power-of-two stride, that
-    gets its storage (slot 0) at the first scan.
-
-    numba types a plain tuple about 1 µs faster than a NamedTuple, so hot callers
-    pass ``tuple(state)`` (:attr:`carnav_env.grid.OccupancyGrid.kernel_args`); the
-    entry points take either.
-    """
-
-    tile_index: NDArray[np.int32]
-    """``(nty, ntx)`` pool tile of each tile of the extent, −1 before its first write."""
-    counts: NDArray[np.int32]
-    """``(capacity·tile cells·4,)`` per cell slot: hits (scans with a return), seen
-    (scans that hit or traversed it), returns (every return), stamp = 2·scan + hit flag."""
-    logodds: NDArray[np.float32]
-    """``(capacity·tile cells,)`` clipped log-odds per cell slot."""
-    seen_bytes: NDArray[np.uint8]
-    """``(capacity·tile cells,)`` round(255·P) under ``seen`` per cell slot (what the
-    crop shows)."""
-    scans: NDArray[np.int64]
-    """``(1,)`` the number K of scans integrated."""
-    tiles: NDArray[np.int64]
-    """``(2,)`` tiles in use, and cell writes dropped for want of a free tile (0 when the
-    caller keeps :data:`GRID_PARAMS` ``reserve`` tiles free, as the grid does)."""
-    params: NDArray[np.float64]
-    """Packed constants, blocks :data:`GRID_PARAMS`."""
-
-
-SINGLE_TILE_CELLS = 256 * TILE_CELLS
-"""Largest single tile [cells] (about 5.4 MB): an extent whose power-of-two padding
-fits is stored as one tile (row-major), a larger one in :data:`TILE`-cell tiles."""
-
-
-def tile_shifts(nx: int, ny: int) -> tuple[int, int]:
-    """The tile shape ``(sx, sy)`` (log2 of width and height [cells]) of an extent.
-
-    One tile when the extent padded to powers of two (at least :data:`TILE`) has at
-    most :data:`SINGLE_TILE_CELLS` cells: a cell's slot is then ``(iy << sx) + ix``,
-    the crop and the update need no tile lookups (docs/ALGORITHMS.md §2.1). Otherwise
-    :data:`TILE` × :data:`TILE`-cell tiles that get storage on first write.
-    """
-    sx = max(TILE_SHIFT, (int(nx) - 1).bit_length())
-    sy = max(TILE_SHIFT, (int(ny) - 1).bit_length())
-    if 1 << (sx + sy) <= SINGLE_TILE_CELLS:
-        return sx, sy
-    return TILE_SHIFT, TILE_SHIFT
-
-
-def tiles_for(n: int, shift: int = TILE_SHIFT) -> int:
-    """Tiles of ``2**shift`` cells covering ``n`` cells along one axis."""
-    return (n + (1 << shift) - 1) >> shift
 
 
 # --------------------------------------------------------------------------- helpers
@@ -181,40 +104,6 @@ def _seen_byte(cf, b, min_seen, min_returns):
     return np.uint8(0)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _tile_base(tile_index, tiles, capacity, ix, iy, sx, sy):
-    # First slot of the tile holding cell (ix, iy) (inside the extent), giving the
-    # tile storage from the pool on its first write; −1 when the pool is full.
-    tx = np.uint64(ix >> sx)
-    ty = np.uint64(iy >> sy)
-    t = tile_index[ty, tx]
-    if t < 0:
-        if tiles[0] >= capacity:
-            tiles[1] += 1
-            return -1
-        t = tiles[0]
-        tiles[0] = t + 1
-        tile_index[ty, tx] = t
-    return t << (sx + sy)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _slot(tile_index, ix, iy, sx, sy):
-    # Pool slot of cell (ix, iy) (inside the extent), −1 if its tile has no storage.
-    t = tile_index[iy >> sy, ix >> sx]
-    if t < 0:
-        return -1
-    return (t << (sx + sy)) + ((iy & ((1 << sy) - 1)) << sx) + (ix & ((1 << sx) - 1))
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _tile_shape(params):
-    # (sx, sy, x mask, y mask, cells per tile) of the packed ``tile`` block.
-    sx = int(params[_TILE])
-    sy = int(params[_TILE + 1])
-    return sx, sy, (1 << sx) - 1, (1 << sy) - 1, 1 << (sx + sy)
-
-
 # --------------------------------------------------------------------------- update
 @numba.njit(cache=True, nogil=True)
 def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
@@ -240,7 +129,7 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         pool (:meth:`carnav_env.grid.OccupancyGrid.ensure_capacity`) before the next scan.
     """
     tile_index, _, lf, _, _, tiles, params = state
-    sx, sy, _, _, tile_cells = _tile_shape(params)
+    sx, sy, _, _, tile_cells = tile_shape(params)
     if tile_index.size == 1:  # one row-major tile: storage at slot 0 from the first scan
         if tile_index[0, 0] < 0:
             if lf.shape[0] < tile_cells:
@@ -271,7 +160,7 @@ def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
         mask_y = TILE - 1
         tile_cells = TILE_CELLS
     else:
-        sx_t, sy_t, mask_x, mask_y, tile_cells = _tile_shape(params)
+        sx_t, sy_t, mask_x, mask_y, tile_cells = tile_shape(params)
     capacity = lf.shape[0] // tile_cells
     # Scalars unpacked once and the arrays used flat: several times faster.
     x_min = params[_LAT]
@@ -303,7 +192,7 @@ def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
             continue
         if not _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, whx, why, off):
             continue
-        base = _tile_base(tile_index, tiles, capacity, ix, iy, sx_t, sy_t) if tiled else 0
+        base = tile_base(tile_index, tiles, capacity, ix, iy, sx_t, sy_t) if tiled else 0
         if base < 0:
             continue
         j = np.uint64(base + ((iy & mask_y) << sx_t) + (ix & mask_x))
@@ -413,7 +302,7 @@ def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
                 )
             ):
                 if base < 0:
-                    base = _tile_base(tile_index, tiles, capacity, ix, iy, sx_t, sy_t)
+                    base = tile_base(tile_index, tiles, capacity, ix, iy, sx_t, sy_t)
                     if from_scanner:
                         start_base = base
                 if base >= 0:
@@ -507,8 +396,7 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
     cell = params[_LAT + 2]
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
-    sx = int(params[_TILE])
-    sy = int(params[_TILE + 1])
+    sx, sy, _, _, _ = tile_shape(params)
     min_seen = int(params[_CNT])
     min_returns = int(params[_CNT + 1])
     scans = scans_arr[0]
@@ -526,7 +414,7 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
             iy = int(math.floor((by + s * cell * q) * inv))
             p = np.float32(0.0)
             if 0 <= ix < nx and 0 <= iy < ny:
-                j = _slot(tile_index, ix, iy, sx, sy)
+                j = cell_slot(tile_index, ix, iy, sx, sy)
                 p = _probability(cf, lf, j, mode, min_seen, min_returns, scans)
             elif mode == 2:
                 p = np.float32(0.5)
@@ -546,7 +434,7 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
     cell = params[_LAT + 2]
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
-    sx, sy, _, _, _ = _tile_shape(params)
+    sx, sy, _, _, _ = tile_shape(params)
     # A single tile (a small extent, docs/ALGORITHMS.md §2.1) is row-major: slot
     # (iy << sx) + ix, no tile lookup per sample; before the first scan it has no
     # storage and every sample is unknown. Several tiles are TILE × TILE cells.
@@ -554,6 +442,8 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
     if single and tile_index[0, 0] < 0:
         out[:] = 0
         return
+    if not single and (sx != TILE_SHIFT or sy != TILE_SHIFT):
+        raise ValueError("read_crop: tiles of a multi-tile extent must be TILE square")
     inv = 1.0 / cell
     rows = out.shape[1]
     cols = out.shape[2]
@@ -596,7 +486,7 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
                 iy = int(math.floor((by + s * cell * q) * inv))
                 v = np.uint8(0)
                 if 0 <= ix < nx and 0 <= iy < ny:
-                    j = _slot(tile_index, ix, iy, sx, sy)
+                    j = cell_slot(tile_index, ix, iy, sx, sy)
                     if j >= 0:
                         v = p8[j]
                 of[o + q] = v
@@ -663,7 +553,7 @@ def read_window(state, ix0, iy0, out):
     tile_index, _, _, p8, _, _, params = state
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
-    sx, sy, _, mask_y, _ = _tile_shape(params)
+    sx, sy, _, mask_y, _ = tile_shape(params)
     rows = out.shape[0]
     cols = out.shape[1]
     of = out.reshape(rows * cols)
@@ -723,7 +613,7 @@ def dense_field(state, field, out):
     tile_index, cf, lf, p8, _, _, params = state
     nx = int(params[_EXT])
     ny = int(params[_EXT + 1])
-    sx, sy, _, _, _ = _tile_shape(params)
+    sx, sy, _, _, _ = tile_shape(params)
     of = out.reshape(nx * ny)
     of[:] = 0
     for ty in range(tile_index.shape[0]):

@@ -14,6 +14,7 @@ from carnav_env.grid_kernels import (
     GRID_PARAMS,
     TILE,
     integrate_scan,
+    read_crop,
     read_window,
     tile_shifts,
     window_origin,
@@ -225,6 +226,8 @@ def test_integrate_scan_refuses_a_state_whose_storage_does_not_fit_its_tiles():
     odd = st._replace(tile_index=np.full((2, 2), -1, dtype=np.int32), params=params)
     with pytest.raises(ValueError, match="TILE square"):
         integrate_scan(odd, *args)
+    with pytest.raises(ValueError, match="TILE square"):
+        read_crop(odd, 0.0, 0.0, 1.0, 0.0, np.zeros((1, 64, 64), dtype=np.uint8))
     assert grid.scans == 0 and not grid.seen.any()  # the grid itself is untouched
     integrate_scan(st, *args)
     assert grid.scans == 1 and grid.tiles_in_use == 1 and grid.seen.any()
