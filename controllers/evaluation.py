@@ -437,49 +437,11 @@ def _run_with_ray(
     cpus: int | None,
     progress: bool,
 ) -> list[dict[str, Any]]:
-    import ray
-    from tqdm import tqdm
+    from controllers.parallel import ray_map
 
-    import controllers
-
-    root = str(Path(controllers.__file__).resolve().parent.parent)
-    started = False
-    if not ray.is_initialized():
-        if address == "local":
-            env_vars = {"PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
-            env_vars["OMP_NUM_THREADS"] = "1"
-            ray.init(
-                num_cpus=cpus,
-                _node_ip_address="127.0.0.1",  # a local cluster stays on loopback
-                include_dashboard=False,
-                log_to_driver=False,
-                runtime_env={"env_vars": env_vars},
-            )
-        else:
-            ray.init(
-                address=address,
-                log_to_driver=False,
-                runtime_env={
-                    "py_modules": [carnav_env, controllers],
-                    "env_vars": {"OMP_NUM_THREADS": "1"},
-                },
-            )
-        started = True
-    try:
-        remote = ray.remote(num_cpus=1)(run_chunk)
-        refs = [remote.remote(p.with_payload(), c, env_config, keep) for p, c in tasks]
-        out: list[dict[str, Any]] = []
-        with tqdm(total=len(refs), unit="task", disable=not progress, desc="ray") as bar:
-            pending = list(refs)
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                for chunk in ray.get(done):
-                    out.extend(chunk)
-                bar.update(len(done))
-        return out
-    finally:
-        if started:
-            ray.shutdown()
+    calls = [(p.with_payload(), c, env_config, keep) for p, c in tasks]
+    chunks = ray_map(run_chunk, calls, address, cpus, progress)
+    return [record for chunk in chunks for record in chunk]
 
 
 __all__ = [

@@ -54,6 +54,41 @@ GOAL_FIELDS = ("goal_x", "goal_y", "goal_distance")
 
 
 # --------------------------------------------------------------------------- extractor
+class PatchEncoder(nn.Module):
+    """A grid encoder: ``p×p`` patches, each embedded by one shared linear layer + ReLU.
+
+    The output is flattened: ``(batch, (H/p)·(W/p)·embed)``.
+
+    The same function class as a ``Conv2d(C, embed, p, stride=p)``, computed as a reshape
+    and one matrix product: on these CPUs its backward pass is several times cheaper than
+    the strided convolution's (``carnav bench``, the training rows).
+    """
+
+    def __init__(self, shape: tuple[int, int, int], patch: int, embed: int) -> None:
+        """Encoder for grids of ``shape`` (C, H, W); ``patch`` must divide H and W.
+
+        Raises:
+            ValueError: if it does not, or for a non-positive size.
+        """
+        super().__init__()
+        c, h, w = (int(v) for v in shape)
+        if patch < 1 or embed < 1 or h % patch or w % patch:
+            raise ValueError(
+                f"PatchEncoder: patch={patch} must divide the grid {h}×{w} (and embed={embed} "
+                "be >= 1)"
+            )
+        self.c, self.h, self.w, self.p = c, h, w, patch
+        self.embed = nn.Linear(c * patch * patch, embed)
+        self.out_dim = (h // patch) * (w // patch) * embed
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        """Features of a batch ``(n, C, H, W)``."""
+        n, p = x.shape[0], self.p
+        patches = x.reshape(n, self.c, self.h // p, p, self.w // p, p)
+        patches = patches.permute(0, 2, 4, 1, 3, 5).reshape(n, -1, self.c * p * p)
+        return th.relu(self.embed(patches)).reshape(n, self.out_dim)
+
+
 class CarNavExtractor(BaseFeaturesExtractor):
     """Features of a ``CarNav-v0`` Dict observation: grid CNN ⊕ vector MLP.
 
@@ -74,6 +109,9 @@ class CarNavExtractor(BaseFeaturesExtractor):
         scan_clip: float = 20.0,
         goal_scale: float = 20.0,
         vector_clip: float = 5.0,
+        grid_encoder: str = "conv",
+        grid_patch: int = 8,
+        grid_embed: int = 16,
     ) -> None:
         """Build the extractor for ``observation_space``.
 
@@ -85,6 +123,10 @@ class CarNavExtractor(BaseFeaturesExtractor):
             scan_clip: Ranges beyond this are treated as this [m].
             goal_scale: Scale of the goal coordinates and distance [m].
             vector_clip: Scaled vector entries are clipped to ±this.
+            grid_encoder: ``conv`` (the default, so zips saved before the option load
+                unchanged) or ``patch`` (:class:`PatchEncoder`).
+            grid_patch: ``patch``: patch side [cells].
+            grid_embed: ``patch``: embedding width per patch.
 
         Raises:
             ValueError: for a space without ``scan``/``state``, a grid smaller than 8×8 or
@@ -143,6 +185,14 @@ class CarNavExtractor(BaseFeaturesExtractor):
             c, h, w = observation_space["grid"].shape
             if h < 8 or w < 8:
                 raise ValueError(f"CarNavExtractor: grid {h}×{w} is smaller than 8×8")
+            if grid_encoder not in ("conv", "patch"):
+                raise ValueError(
+                    f"CarNavExtractor: grid_encoder={grid_encoder!r} must be 'conv' or 'patch'"
+                )
+        if use_grid and grid_encoder == "patch":
+            self.cnn: nn.Module = PatchEncoder((c, h, w), int(grid_patch), int(grid_embed))
+            self.cnn_head = nn.Sequential(nn.Linear(self.cnn.out_dim, int(cnn_dim)), nn.ReLU())
+        elif use_grid:
             self.cnn = nn.Sequential(
                 nn.Conv2d(c, 16, kernel_size=4, stride=4),
                 nn.ReLU(),
@@ -206,6 +256,12 @@ def make_model(
         "scan_clip": config.scan_clip,
         "goal_scale": config.goal_scale,
     }
+    if config.uses_grid:
+        extractor_kwargs |= {
+            "grid_encoder": config.grid_encoder,
+            "grid_patch": config.grid_patch,
+            "grid_embed": config.grid_embed,
+        }
     policy_kwargs: dict[str, Any] = {
         "features_extractor_class": CarNavExtractor,
         "features_extractor_kwargs": extractor_kwargs,
@@ -219,7 +275,7 @@ def make_model(
         "device": device,
         "verbose": 0,
     }
-    if config.algo == "ppo":
+    if config.model_algo == "ppo":
         policy_kwargs["log_std_init"] = config.log_std_init
         return PPO(
             "MultiInputPolicy",

@@ -15,9 +15,14 @@ from typing import Any, Literal
 
 from carnav_env.validate import in_range, integer, invalid
 
-Algo = Literal["ppo", "sac"]
-ALGORITHM_NAMES: tuple[str, ...] = ("ppo", "sac")
-"""The algorithms an agent can use (SB3's PPO and SAC)."""
+GridEncoder = Literal["patch", "conv"]
+GRID_ENCODERS: tuple[str, ...] = ("patch", "conv")
+"""Grid networks of :class:`controllers.rl.CarNavExtractor`."""
+
+Algo = Literal["ppo", "sac", "bc", "dagger"]
+ALGORITHM_NAMES: tuple[str, ...] = ("ppo", "sac", "bc", "dagger")
+"""The algorithms an agent can use: SB3's PPO and SAC, and behaviour cloning / DAgger
+(:mod:`controllers.imitation`), which train a PPO policy from an expert."""
 
 
 @dataclass(frozen=True)
@@ -25,11 +30,21 @@ class AgentConfig:
     """Network and algorithm settings of an RL agent (PPO defaults after STACK §3, §8.5)."""
 
     algo: Algo = "ppo"
-    """Algorithm: ``ppo`` or ``sac``."""
+    """Algorithm: ``ppo``, ``sac``, or ``bc``/``dagger`` (imitation of ``--expert`` into a
+    PPO policy)."""
     grid: bool | None = None
-    """Feed the occupancy-grid crop through the CNN; ``None``: yes for PPO, no for SAC."""
+    """Feed the occupancy-grid crop through the CNN; ``None``: yes for PPO (and BC/DAgger),
+    no for SAC."""
+    grid_encoder: GridEncoder = "patch"
+    """Grid network: ``patch`` (non-overlapping ``grid_patch``² patches embedded by one
+    shared linear layer, as matrix products: several times cheaper on CPU) or ``conv``
+    (the earlier strided 4×4 + 2×2 convolutions)."""
+    grid_patch: int = 8
+    """``patch``: patch side [cells] (it must divide the crop side)."""
+    grid_embed: int = 16
+    """``patch``: width of each patch's embedding."""
     cnn_dim: int = 128
-    """Output width of the grid CNN."""
+    """Output width of the grid network."""
     mlp_dims: tuple[int, ...] = (128, 64)
     """Widths of the vector MLP (scan + state)."""
     net_arch: tuple[int, ...] = (64, 64)
@@ -71,6 +86,11 @@ class AgentConfig:
         o = type(self).__name__
         if self.algo not in ALGORITHM_NAMES:
             raise invalid(o, "algo", self.algo, f"must be one of {list(ALGORITHM_NAMES)}")
+        if self.grid_encoder not in GRID_ENCODERS:
+            why = f"must be one of {list(GRID_ENCODERS)}"
+            raise invalid(o, "grid_encoder", self.grid_encoder, why)
+        integer(o, "grid_patch", self.grid_patch, 2)
+        integer(o, "grid_embed", self.grid_embed, 1)
         if self.grid is not None and not isinstance(self.grid, bool):
             raise invalid(o, "grid", self.grid, "must be a bool or None")
         for name in (
@@ -102,9 +122,14 @@ class AgentConfig:
         in_range(o, "tau", self.tau, 0.0, 1.0, False)
 
     @property
+    def model_algo(self) -> Literal["ppo", "sac"]:
+        """The SB3 class of the model: ``sac`` for SAC, else ``ppo`` (BC and DAgger too)."""
+        return "sac" if self.algo == "sac" else "ppo"
+
+    @property
     def uses_grid(self) -> bool:
         """Whether the network sees the grid (``grid``, or the algorithm's default)."""
-        return (self.algo == "ppo") if self.grid is None else self.grid
+        return (self.model_algo == "ppo") if self.grid is None else self.grid
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict of every field."""

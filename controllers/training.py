@@ -37,6 +37,7 @@ import carnav_env
 from carnav_env.config import CarNavConfig
 from carnav_env.scenarios import SCENARIOS, Layout, RandomScenario
 from carnav_env.validate import check, in_range, integer, invalid, non_negative
+from controllers.imitation_config import FineTuneConfig
 from controllers.rl_config import AgentConfig, sidecar_path
 
 if TYPE_CHECKING:
@@ -302,6 +303,7 @@ def train(
     env_config: CarNavConfig | None = None,
     scenario_options: dict[str, Any] | None = None,
     command: str | None = None,
+    finetune: FineTuneConfig | None = None,
 ) -> TrainResult:
     """Train an agent and save ``model.zip`` plus its ``model.json`` sidecar.
 
@@ -313,6 +315,8 @@ def train(
         scenario_options: Scenario settings (for the curriculum: ``random``'s, except
             ``difficulty``).
         command: The command line to record (defaults to ``sys.argv``).
+        finetune: Start from an imitation model and guard it against forgetting
+            (:mod:`controllers.finetune`); its network settings replace ``agent_cfg``'s.
 
     Returns:
         The trained model, the run folder, the model path and the saved metadata.
@@ -323,6 +327,11 @@ def train(
     from controllers.rl import make_model, set_torch_threads
 
     schedule = schedule or CurriculumSchedule()
+    finetune = finetune or FineTuneConfig()
+    if finetune.init_from is not None:
+        from controllers.finetune import init_agent_config
+
+        agent_cfg = init_agent_config(agent_cfg, finetune.init_from)
     set_torch_threads(train_cfg.torch_threads)
     name = train_cfg.name or f"{agent_cfg.algo}__{train_cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir = Path(train_cfg.out) / name
@@ -332,6 +341,13 @@ def train(
     )
     model = make_model(agent_cfg, venv, seed=train_cfg.seed)
     callbacks: list[BaseCallback] = []
+    guards: list[BaseCallback] = []
+    if finetune.init_from is not None:
+        from controllers.finetune import finetune_callbacks, load_initial_weights
+
+        load_initial_weights(model, finetune)
+        guards = finetune_callbacks(finetune, train_cfg.seed)
+        callbacks += guards
     curriculum = None
     if train_cfg.curriculum:
         curriculum = CurriculumCallback(venv, schedule, train_cfg.timesteps)
@@ -369,12 +385,17 @@ def train(
         "elapsed_s": round(elapsed, 1),
         "stopped_by_time_limit": progress.stopped_by_time,
         "final_level": curriculum.level if curriculum else None,
+        "finetune": asdict(finetune) if finetune.init_from else None,
         "final_success_rate_100": progress.success_rate,
         "promotions": curriculum.promotions if curriculum else [],
         "command": command if command is not None else " ".join(["carnav", *sys.argv[1:]]),
         "versions": versions(),
         "created": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
+    if guards:
+        from controllers.finetune import finetune_summary
+
+        metadata["finetune_summary"] = finetune_summary(guards)
     sidecar_path(model_path).write_text(json.dumps(metadata, indent=2, default=_json_default))
     venv.close()
     return TrainResult(model, run_dir, model_path, metadata)

@@ -489,3 +489,23 @@ def test_cli_train_bad_input_is_one_line_exit_2(args, message, tmp_path, capsys)
     err = capsys.readouterr().err
     assert err.startswith("carnav train: error: ") and message in err
     assert err.count("\n") == 1 and not any(tmp_path.iterdir())
+
+
+def test_patch_encoder_equals_the_strided_convolution():
+    """PatchEncoder is Conv2d(C, e, p, stride=p) + ReLU computed as one matrix product."""
+    from controllers.rl import PatchEncoder
+
+    th.manual_seed(0)
+    enc = PatchEncoder((1, 64, 64), 8, 16)
+    x = th.rand(3, 1, 64, 64)
+    conv = th.nn.functional.conv2d(x, enc.embed.weight.reshape(16, 1, 8, 8), enc.embed.bias, 8)
+    expected = th.relu(conv).permute(0, 2, 3, 1).reshape(3, -1)  # (n, rows, cols, e)
+    th.testing.assert_close(enc(x), expected, rtol=1e-5, atol=1e-6)
+    assert enc.out_dim == 8 * 8 * 16
+    with pytest.raises(ValueError, match="patch=6 must divide the grid 64×64"):
+        PatchEncoder((1, 64, 64), 6, 16)
+    space = observation_space(CarNavConfig())
+    ext = CarNavExtractor(space, grid_encoder="patch")
+    assert isinstance(ext.cnn, PatchEncoder)
+    with pytest.raises(ValueError, match="grid_encoder='fft'"):
+        CarNavExtractor(space, grid_encoder="fft")
