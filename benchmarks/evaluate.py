@@ -11,9 +11,10 @@ worst episode) and decisions per second (t), and writes ``evaluation.md``,
 
     carnav evaluate --policy reference=potential-field --policy ppo=PPO.zip --policy random
 
-``--ray ADDRESS`` fans the episodes out as Ray tasks (the ``ray`` extra; ``local`` starts
-a local Ray with ``--ray-cpus`` CPUs); the records are the same as without Ray, apart
-from the decision-rate timings.
+``--shield both`` reports every policy with and without the action shield
+(``controllers.shield``). ``--ray ADDRESS`` fans the episodes out as Ray tasks (the
+``ray`` extra; ``local`` starts a local Ray with ``--ray-cpus`` CPUs); the records are the
+same as without Ray, apart from the decision-rate timings.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from benchmarks.options import (
     add_dataclass_arguments,
@@ -70,6 +72,9 @@ class EvaluateOptions:
     """Run as Ray tasks at this address (or 'local')."""
     ray_cpus: int | None = None
     """CPUs of a --ray local cluster."""
+    shield: Literal["off", "on", "both"] = "off"
+    """Action shield (controllers.shield): run each policy without it (off), with it (on,
+    labels LABEL+shield) or both, so a shield cannot hide a bad policy."""
     plots: bool = True
     """Draw the PNG plots."""
     json: str | None = None
@@ -103,6 +108,13 @@ def run(args: argparse.Namespace) -> int:
     texts = opts.policy or ("reference=potential-field", "random")
     with user_input():
         policies = [PolicySpec.parse(t, opts.env_id) for t in texts]
+        if opts.shield != "off":
+            shielded = [p.shielded() for p in policies]
+            policies = (
+                shielded
+                if opts.shield == "on"
+                else [q for pair in zip(policies, shielded, strict=True) for q in pair]
+            )
         labels = [p.label for p in policies]
         if len(set(labels)) != len(labels):
             raise ValueError(f"--policy: duplicate labels {labels}; name them LABEL=NAME")

@@ -226,6 +226,8 @@ class PolicySpec:
     """Env id it runs on."""
     payload: tuple[tuple[str, bytes], ...] = field(default=(), repr=False, compare=False)
     """Model files (name, bytes) shipped with the task so a remote worker needs no path."""
+    shield: bool = False
+    """Drive through :class:`controllers.shield.ActionShield` (default settings)."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -264,7 +266,11 @@ class PolicySpec:
             return self
         files = [Path(self.name), sidecar_path(self.name)]
         payload = tuple((p.name, p.read_bytes()) for p in files if p.is_file())
-        return PolicySpec(self.label, self.name, self.env_id, payload)
+        return PolicySpec(self.label, self.name, self.env_id, payload, self.shield)
+
+    def shielded(self) -> PolicySpec:
+        """The same policy behind the action shield, labelled ``LABEL+shield``."""
+        return PolicySpec(f"{self.label}+shield", self.name, self.env_id, self.payload, True)
 
 
 def _build_policy(spec: PolicySpec, env_config: CarNavConfig, seed: int, tmp: list[str]) -> Any:
@@ -314,6 +320,10 @@ def run_chunk(
                 if env_config is not None:
                     kw["config"] = env_config
                 envs[key] = gym.make(policy.env_id, **kw)
+                if policy.shield:
+                    from controllers.shield import ActionShield
+
+                    envs[key] = ActionShield(envs[key])
             env = envs[key]
             cfg = env.unwrapped.config
             if policy.name == "random":
