@@ -189,6 +189,8 @@ class TrainConfig:
     """torch intra-op threads (1 on these 2 shared cores)."""
     progress: bool = True
     """Show a progress bar."""
+    shield: bool = False
+    """Train behind the action shield (controllers.shield.ActionShield)."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -267,7 +269,12 @@ def make_train_env(
                 kw["scenario"] = train_cfg.scenario
                 if options:
                     kw["scenario_options"] = options
-            env = select_observation(gym.make(train_cfg.env_id, **kw), agent_cfg)
+            env = gym.make(train_cfg.env_id, **kw)
+            if train_cfg.shield:
+                from controllers.shield import ActionShield
+
+                env = ActionShield(env)
+            env = select_observation(env, agent_cfg)
             if scenario is not None:
                 env = CurriculumLevel(env, scenario)
             filename = None if monitor_dir is None else str(monitor_dir / str(i))

@@ -119,3 +119,16 @@ def test_evaluate_reports_each_policy_with_and_without_the_shield(tmp_path, caps
     csv = (tmp_path / "episodes.csv").read_text().splitlines()
     labels = sorted(line.split(",")[0] for line in csv[1:])
     assert labels == ["pf", "pf+shield"]
+
+
+def test_training_envs_can_run_behind_the_shield():
+    from controllers.rl_config import AgentConfig
+    from controllers.training import CurriculumSchedule, TrainConfig, make_train_env
+
+    cfg = TrainConfig(scenario="empty", curriculum=False, n_envs=2, shield=True)
+    venv = make_train_env(cfg, AgentConfig(grid=False), CurriculumSchedule())
+    venv.reset()
+    _, _, _, infos = venv.step(np.tile([1.0, 0.0], (2, 1)).astype(np.float32))
+    assert all(info["shield"] == PASSED for info in infos)
+    assert venv.observation_space.spaces.keys() == {"scan", "state"}
+    venv.close()
