@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar
@@ -24,7 +25,7 @@ T = TypeVar("T")
 
 @dataclass(frozen=True)
 class VehicleParams:
-    """Geometry and actuation limits of the Ackermann ATV (ALGORITHMS §4.1, §5.1).
+    """Geometry and actuation limits of the Ackermann ATV (docs/ALGORITHMS.md §4.1, §5.1).
 
     The car centre is the wheelbase midpoint and the centre of the rectangle.
     """
@@ -73,7 +74,7 @@ class VehicleParams:
 
     @property
     def body_radius(self) -> float:
-        """Radius r_b of the two axle discs that cover the rectangle (ALGORITHMS §4.2) [m]."""
+        """Radius r_b of the two axle discs covering the rectangle (docs/ALGORITHMS.md §4.2) [m]."""
         return math.hypot(max(0.5 * self.wheelbase, self.overhang), 0.5 * self.width)
 
 
@@ -173,7 +174,7 @@ class GnssConfig:
 
 @dataclass(frozen=True)
 class ImuConfig:
-    """Simulated attitude sensor reporting roll, pitch and NED yaw (ALGORITHMS §1.3)."""
+    """Simulated attitude sensor reporting roll, pitch and NED yaw (docs/ALGORITHMS.md §1.3)."""
 
     noise_std: float = 0.0
     """Standard deviation of white noise on each Euler angle [rad]."""
@@ -194,7 +195,7 @@ Placement = Literal["centred", "forward"]
 
 @dataclass(frozen=True)
 class GridConfig:
-    """Global and local occupancy grids (ALGORITHMS §2)."""
+    """Global and local occupancy grids (docs/ALGORITHMS.md §2)."""
 
     cell: float = 0.5
     """Cell size c of the global grid, the local window and the observation crop [m]."""
@@ -314,6 +315,33 @@ class RewardConfig:
 
 
 @dataclass(frozen=True)
+class MapObservationConfig:
+    """The optional ``map`` / ``map_pose`` observation keys (:mod:`carnav_env.observation`).
+
+    A world-aligned window of the global occupancy grid (the ``seen`` byte map,
+    docs/ALGORITHMS.md §2.3) around the *estimated* car position, for planners and CNN
+    policies; :meth:`carnav_env.grid.OccupancyGrid.window` reads it.
+    """
+
+    size: int = 128
+    """Side M of the window [cells] (one grid cell per pixel: 64 m at 0.5 m cells)."""
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        check(
+            isinstance(self.size, int) and 36 <= self.size <= MAX_MAP_SIZE,
+            o,
+            "size",
+            self.size,
+            f"must be an integer in [36, {MAX_MAP_SIZE}] (36: SB3's minimum image size)",
+        )
+
+
+MAX_MAP_SIZE = 2048
+"""Largest ``map`` window side accepted [cells] (4 MB per observation)."""
+
+
+@dataclass(frozen=True)
 class CarNavConfig:
     """Everything that configures ``CarNav-v0`` besides the scenario name."""
 
@@ -335,6 +363,9 @@ class CarNavConfig:
     """End the episode when the goal is reached; False lets it run on (to follow a
     moving target), ``goal_reached`` and the ``goal`` reward then hold on every step
     within ``goal_tolerance``."""
+    map: MapObservationConfig | None = None
+    """Add the ``map`` and ``map_pose`` observation keys (None: off, the four-key
+    observation of every existing episode)."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -348,6 +379,13 @@ class CarNavConfig:
         ):
             value = getattr(self, name)
             check(isinstance(value, cls), o, name, value, f"must be a {cls.__name__}")
+        check(
+            self.map is None or isinstance(self.map, MapObservationConfig),
+            o,
+            "map",
+            self.map,
+            "must be None or a MapObservationConfig",
+        )
         positive(o, physics_hz=self.physics_hz, decision_hz=self.decision_hz)
         ratio = self.physics_hz / self.decision_hz
         check(
@@ -389,6 +427,15 @@ class CarNavConfig:
         return 1.0 / self.physics_hz
 
 
+def _optional_dataclass(cls: type, name: str) -> type | None:
+    # The dataclass X of a field annotated ``X | None`` (a section that is off by default).
+    tp = typing.get_type_hints(cls)[name]
+    args = [a for a in typing.get_args(tp) if a is not type(None)]
+    if len(args) == 1 and dataclasses.is_dataclass(args[0]):
+        return args[0]
+    return None
+
+
 def from_dict(cls: type[T], data: dict[str, Any]) -> T:
     """Build a (nested) config dataclass from a plain dict, rejecting unknown keys.
 
@@ -405,6 +452,8 @@ def from_dict(cls: type[T], data: dict[str, Any]) -> T:
         default = fields[key].default_factory  # type: ignore[misc]
         if isinstance(value, dict) and default is not dataclasses.MISSING:
             sub = type(default())
+            kwargs[key] = from_dict(sub, value)
+        elif isinstance(value, dict) and (sub := _optional_dataclass(cls, key)) is not None:
             kwargs[key] = from_dict(sub, value)
         elif isinstance(value, list):
             kwargs[key] = tuple(value)
