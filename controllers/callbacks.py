@@ -18,7 +18,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
-    from controllers.training import CurriculumSchedule
+    from controllers.curriculum import CurriculumSchedule
 
 
 class CurriculumCallback(BaseCallback):

@@ -120,7 +120,7 @@ class RolloutSpec:
             kw["config"] = self.env_config
         options = dict(self.scenario_options)
         if self.max_difficulty is not None:
-            from controllers.training import CurriculumScenario
+            from controllers.curriculum import CurriculumScenario
 
             kw["scenario"] = CurriculumScenario(self.max_difficulty, options)
         else:

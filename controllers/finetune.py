@@ -30,8 +30,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 
+from controllers.bc_objective import obs_batch
 from controllers.demonstrations import Demonstrations
-from controllers.imitation import obs_batch
 from controllers.imitation_config import FineTuneConfig
 from controllers.rl_config import AgentConfig, sidecar_path
 

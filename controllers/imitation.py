@@ -38,6 +38,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from carnav_env.config import CarNavConfig
+from controllers.bc_objective import bc_loss, obs_batch
 from controllers.demonstrations import Demonstrations, RolloutSpec, collect
 from controllers.imitation_config import ImitationConfig
 from controllers.rl import make_model, select_observation, set_torch_threads
@@ -46,32 +47,6 @@ from controllers.training import TrainConfig, versions
 
 ROUND_STRIDE = 100_000
 """DAgger round r collects the episodes ``r·ROUND_STRIDE + j`` (round 0: the expert's ``j``)."""
-
-
-def obs_batch(demos: Demonstrations, idx: np.ndarray, device: th.device) -> dict[str, th.Tensor]:
-    """Rows ``idx`` of the demonstrations' observations as float tensors (SB3 scales uint8)."""
-    return {k: th.as_tensor(v[idx], device=device).float() for k, v in demos.obs.items()}
-
-
-def bc_loss(
-    policy: ActorCriticPolicy,
-    obs: dict[str, th.Tensor],
-    actions: th.Tensor,
-    returns: th.Tensor | None = None,
-    ent_coef: float = 0.0,
-    value_coef: float = 0.0,
-) -> tuple[th.Tensor, dict[str, float]]:
-    """BC loss ``−mean log π(a|s) − ent_coef·H + value_coef·MSE(V, G)`` and its parts."""
-    values, log_prob, entropy = policy.evaluate_actions(obs, actions)
-    nll = -log_prob.mean()
-    ent = entropy.mean() if entropy is not None else th.zeros(())
-    loss = nll - ent_coef * ent
-    parts = {"nll": float(nll.detach()), "entropy": float(ent.detach())}
-    if returns is not None and value_coef > 0:
-        v_loss = th.nn.functional.mse_loss(values.flatten(), returns)
-        loss = loss + value_coef * v_loss
-        parts["value_mse"] = float(v_loss.detach())
-    return loss, parts
 
 
 def behaviour_clone(
@@ -300,10 +275,8 @@ def asdict_shallow(spec: RolloutSpec) -> dict[str, Any]:
 
 __all__ = [
     "asdict_shallow",
-    "bc_loss",
     "behaviour_clone",
     "model_env",
-    "obs_batch",
     "save_model",
     "train_imitation",
 ]

@@ -2,14 +2,14 @@
 
 :class:`ActionShield` wraps a ``CarNav`` env, at training or evaluation time, and filters
 every action before the env applies it. It perceives only through the observation the
-policy saw (the §2.3 occupancy-grid crop built from the simulated sensors, never the
-ground truth, and the ``state``'s speed and steering angle):
+policy saw (the occupancy-grid crop of docs/ALGORITHMS.md §2.3, built from the simulated
+sensors, never the ground truth, and the ``state``'s speed and steering angle):
 
 1. **Prediction.** The commanded (u1, φ̇) (``decode_action``) is held for ``horizon``
-   seconds (one decision period by default) through the front-axle model of ALGORITHMS
-   §4.1 (:func:`carnav_env.vehicle.integrate`), in the body frame of the estimated car
-   centre, and the car's rectangle (inflated by ``margin``) is placed at ``samples``
-   poses along that sweep.
+   seconds (one decision period by default) through the front-axle model of
+   docs/ALGORITHMS.md §4.1 (:func:`carnav_env.vehicle.integrate`), in the body frame of
+   the estimated car centre, and the car's rectangle (inflated by ``margin``) is placed
+   at ``samples`` poses along that sweep.
 2. **Conflict.** An occupied cell is a crop cell with value ≥ round(255·τ) (τ: the grid's
    obstacle threshold), taken as a disc of radius c/2 at its centre. The sweep conflicts
    when a pose's rectangle meets such a disc whose centre is not under the car's body now

@@ -87,7 +87,8 @@ def _profile_rows(quick: bool) -> list[tuple[str, float, str]]:
 def _bc_row(quick: bool) -> tuple[str, float, str]:
     import torch as th
 
-    from controllers.imitation import bc_loss, model_env
+    from controllers.bc_objective import bc_loss
+    from controllers.imitation import model_env
     from controllers.rl import make_model
 
     agent = AgentConfig(algo="bc")
