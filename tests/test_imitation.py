@@ -103,6 +103,25 @@ def test_expert_sees_the_full_observation_learner_rows_only_its_keys():
     np.testing.assert_array_equal(demos.action, np.tile([0.5, 0.0], (len(demos), 1)))
 
 
+def test_expert_reads_the_map_keys_the_learner_never_gets():
+    """An expert that needs obs['map'] (a global planner) runs on an env with the map on."""
+    from carnav_env.config import CarNavConfig, MapObservationConfig
+
+    KeyRecordingExpert.seen.clear()
+    cfg = CarNavConfig(decision_hz=10.0, map=MapObservationConfig(size=48))
+    spec = RolloutSpec(
+        expert="test-key-recorder",
+        env_config=cfg,
+        scenario="empty",
+        max_difficulty=None,
+        keep_expert_failures=True,
+    )
+    demos = collect(spec, [0], progress=False)
+    assert {"map", "map_pose"} <= set(KeyRecordingExpert.seen[0])
+    assert sorted(demos.obs) == ["grid", "scan", "state"]
+    assert demos.meta["env_config"]["map"] == {"size": 48}
+
+
 def test_keep_success_drops_failed_expert_episodes():
     spec = RolloutSpec(expert="random", scenario="empty", max_difficulty=None)
     assert collect(spec, [0], progress=False).n_episodes == 0  # random never arrives
