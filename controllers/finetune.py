@@ -145,7 +145,7 @@ class BCRegulariser(BaseCallback):
             loss.backward()
             th.nn.utils.clip_grad_norm_(policy.parameters(), self.model.max_grad_norm)
             policy.optimizer.step()
-            self.last_nll = float(-log_prob.mean())
+            self.last_nll = float(-log_prob.mean().detach())
         policy.set_training_mode(False)
         self.updates += 1
 
