@@ -14,13 +14,12 @@ import torch as th
 
 import carnav_env  # noqa: F401
 from benchmarks.cli import main
-from controllers import make_policy
+from controllers import make_policy, registry
 from controllers.demonstrations import Demonstrations, RolloutSpec, collect, episode_seed
 from controllers.evaluation import run_episode
 from controllers.finetune import CriticWarmup, init_agent_config, load_initial_weights
 from controllers.imitation import behaviour_clone, model_env, train_imitation
 from controllers.imitation_config import FineTuneConfig, ImitationConfig
-from controllers.registry import register_policy
 from controllers.rl import make_model
 from controllers.rl_config import AgentConfig
 from controllers.training import TrainConfig, train
@@ -42,7 +41,11 @@ class KeyRecordingExpert:
         return np.array([0.5, 0.0], dtype=np.float32), state
 
 
-register_policy("test-key-recorder", KeyRecordingExpert)
+@pytest.fixture
+def key_recorder(monkeypatch):
+    """Registers ``test-key-recorder`` for one test only (other modules list the names)."""
+    monkeypatch.setitem(registry._REGISTRY, "test-key-recorder", KeyRecordingExpert)
+    KeyRecordingExpert.seen.clear()
 
 
 def _same(a: Demonstrations, b: Demonstrations) -> None:
@@ -87,8 +90,7 @@ def test_collection_is_seeded_chunk_independent_and_round_trips(tmp_path):
     assert meta["env_config"]["decision_hz"] == 10.0
 
 
-def test_expert_sees_the_full_observation_learner_rows_only_its_keys():
-    KeyRecordingExpert.seen.clear()
+def test_expert_sees_the_full_observation_learner_rows_only_its_keys(key_recorder):
     spec = RolloutSpec(
         expert="test-key-recorder",
         scenario="empty",
@@ -103,11 +105,10 @@ def test_expert_sees_the_full_observation_learner_rows_only_its_keys():
     np.testing.assert_array_equal(demos.action, np.tile([0.5, 0.0], (len(demos), 1)))
 
 
-def test_expert_reads_the_map_keys_the_learner_never_gets():
+def test_expert_reads_the_map_keys_the_learner_never_gets(key_recorder):
     """An expert that needs obs['map'] (a global planner) runs on an env with the map on."""
     from carnav_env.config import CarNavConfig, MapObservationConfig
 
-    KeyRecordingExpert.seen.clear()
     cfg = CarNavConfig(decision_hz=10.0, map=MapObservationConfig(size=48))
     spec = RolloutSpec(
         expert="test-key-recorder",
