@@ -2,7 +2,7 @@
 
 * ``train …`` rows: whole ``train()`` runs (rollouts + updates), env steps/s, for the
   vector PPO, the grid PPO with the patch encoder (the default) and with the earlier
-  strided convolutions (the 225 steps/s of the issue-6 pilot), and SAC.
+  strided convolutions (the 225 steps/s of the earlier 6-minute pilot), and SAC.
 * ``grid-PPO …`` rows: the parts of one grid-PPO step, each as the steps/s it alone would
   allow: the 8 envs (``DummyVecEnv``, fixed actions), the policy's forward pass on the
   8-env batch (rollout), and the PPO update (``n_epochs`` passes of forward + backward
