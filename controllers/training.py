@@ -25,7 +25,7 @@ import math
 import platform
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -35,128 +35,15 @@ import numpy as np
 
 import carnav_env
 from carnav_env.config import CarNavConfig
-from carnav_env.scenarios import SCENARIOS, Layout, RandomScenario
-from carnav_env.validate import check, in_range, integer, invalid, non_negative
+from carnav_env.scenarios import SCENARIOS
+from carnav_env.validate import check, integer, non_negative
+from controllers.curriculum import CurriculumLevel, CurriculumScenario, CurriculumSchedule
+from controllers.imitation_config import FineTuneConfig
 from controllers.rl_config import AgentConfig, sidecar_path
 
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import VecEnv
-
-
-# ------------------------------------------------------------------------ curriculum
-@dataclass(frozen=True)
-class CurriculumSchedule:
-    """How the curriculum level L (the top of the per-episode difficulty range) moves."""
-
-    start_level: float = 0.2
-    """Level at the start of training, in [0, 1]."""
-    level_step: float = 0.1
-    """Increase of the level on each promotion."""
-    promote_at: float = 0.8
-    """Success rate over the last ``window`` episodes that triggers a promotion."""
-    window: int = 100
-    """Episodes in the success-rate window (cleared after each promotion)."""
-    ramp_fraction: float = 0.7
-    """The level is at least a ramp start→1 that ends at this fraction of the budget (0: off)."""
-
-    def __post_init__(self) -> None:
-        o = type(self).__name__
-        for name in ("start_level", "promote_at", "ramp_fraction"):
-            in_range(o, name, getattr(self, name), 0.0, 1.0)
-        in_range(o, "level_step", self.level_step, 0.0, 1.0, include_lo=False)
-        integer(o, "window", self.window, 1)
-
-    def ramp(self, timestep: int, total: int) -> float:
-        """Lower bound of the level at ``timestep`` of ``total`` (``start_level`` if off)."""
-        if self.ramp_fraction == 0.0 or total <= 0:
-            return self.start_level
-        frac = min(max(timestep / (self.ramp_fraction * total), 0.0), 1.0)
-        return self.start_level + (1.0 - self.start_level) * frac
-
-    def next_level(
-        self, level: float, outcomes: Sequence[bool], timestep: int, total: int
-    ) -> tuple[float, bool]:
-        """``(new level, promoted)`` after the outcomes (True = goal) of the window."""
-        promoted = (
-            len(outcomes) >= self.window
-            and float(np.mean(outcomes)) >= self.promote_at
-            and level < 1.0
-        )
-        new = min(1.0, level + self.level_step) if promoted else level
-        return max(new, min(1.0, self.ramp(timestep, total))), promoted
-
-
-class CurriculumScenario:
-    """``random`` layouts whose difficulty is drawn per episode from U(0, ``level``).
-
-    A mutable scenario (its ``level`` is the curriculum's state, moved by
-    :class:`controllers.callbacks.CurriculumCallback` through :class:`CurriculumLevel`);
-    every draw comes from the env's generator.
-    """
-
-    def __init__(self, level: float = 0.2, options: dict[str, Any] | None = None) -> None:
-        """Create the scenario.
-
-        Args:
-            level: Initial top of the difficulty range, in [0, 1].
-            options: Further :class:`~carnav_env.scenarios.RandomScenario` settings (not
-                ``difficulty``).
-
-        Raises:
-            ValueError: for a bad level or option.
-        """
-        self.options = dict(options or {})
-        o = type(self).__name__
-        why = "'difficulty' is set by the curriculum"
-        check("difficulty" not in self.options, o, "options", self.options, why)
-        try:
-            RandomScenario(**self.options)
-        except TypeError as exc:
-            why = f"not a random-scenario setting ({exc})"
-            raise invalid(o, "options", self.options, why) from None
-        self.level = level
-        self.last_difficulty = math.nan
-
-    @property
-    def level(self) -> float:
-        """Top of the per-episode difficulty range, in [0, 1]."""
-        return self._level
-
-    @level.setter
-    def level(self, value: float) -> None:
-        in_range(type(self).__name__, "level", value, 0.0, 1.0)
-        self._level = float(value)
-
-    def sample(self, rng: np.random.Generator) -> Layout:
-        """Draw a difficulty in [0, level], then a ``random`` layout at it."""
-        d = float(rng.uniform(0.0, self._level))
-        self.last_difficulty = d
-        return RandomScenario(difficulty=d, **self.options).sample(rng)
-
-
-class CurriculumLevel(gym.Wrapper):
-    """Exposes a :class:`CurriculumScenario`'s level on its env, for ``VecEnv.env_method``.
-
-    ``venv.env_method("set_curriculum_level", level)`` moves the level and
-    ``venv.get_attr("curriculum_level")`` reads it, whether the env runs in this process
-    or in a ``SubprocVecEnv`` worker (where the scenario object lives). Steps and resets
-    pass through unchanged.
-    """
-
-    def __init__(self, env: gym.Env, scenario: CurriculumScenario) -> None:
-        """Wrap ``env``, whose layouts ``scenario`` draws."""
-        super().__init__(env)
-        self.scenario = scenario
-
-    @property
-    def curriculum_level(self) -> float:
-        """The scenario's level."""
-        return self.scenario.level
-
-    def set_curriculum_level(self, level: float) -> None:
-        """Set the scenario's level (checked by :attr:`CurriculumScenario.level`)."""
-        self.scenario.level = level
 
 
 # ----------------------------------------------------------------------------- train
@@ -188,6 +75,8 @@ class TrainConfig:
     """torch intra-op threads (1 on these 2 shared cores)."""
     progress: bool = True
     """Show a progress bar."""
+    shield: bool = False
+    """Train behind the action shield (controllers.shield.ActionShield)."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -266,7 +155,12 @@ def make_train_env(
                 kw["scenario"] = train_cfg.scenario
                 if options:
                     kw["scenario_options"] = options
-            env = select_observation(gym.make(train_cfg.env_id, **kw), agent_cfg)
+            env = gym.make(train_cfg.env_id, **kw)
+            if train_cfg.shield:
+                from controllers.shield import ActionShield
+
+                env = ActionShield(env)
+            env = select_observation(env, agent_cfg)
             if scenario is not None:
                 env = CurriculumLevel(env, scenario)
             filename = None if monitor_dir is None else str(monitor_dir / str(i))
@@ -302,6 +196,7 @@ def train(
     env_config: CarNavConfig | None = None,
     scenario_options: dict[str, Any] | None = None,
     command: str | None = None,
+    finetune: FineTuneConfig | None = None,
 ) -> TrainResult:
     """Train an agent and save ``model.zip`` plus its ``model.json`` sidecar.
 
@@ -313,6 +208,8 @@ def train(
         scenario_options: Scenario settings (for the curriculum: ``random``'s, except
             ``difficulty``).
         command: The command line to record (defaults to ``sys.argv``).
+        finetune: Start from an imitation model and guard it against forgetting
+            (:mod:`controllers.finetune`); its network settings replace ``agent_cfg``'s.
 
     Returns:
         The trained model, the run folder, the model path and the saved metadata.
@@ -323,6 +220,11 @@ def train(
     from controllers.rl import make_model, set_torch_threads
 
     schedule = schedule or CurriculumSchedule()
+    finetune = finetune or FineTuneConfig()
+    if finetune.init_from is not None:
+        from controllers.finetune import init_agent_config
+
+        agent_cfg = init_agent_config(agent_cfg, finetune.init_from)
     set_torch_threads(train_cfg.torch_threads)
     name = train_cfg.name or f"{agent_cfg.algo}__{train_cfg.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir = Path(train_cfg.out) / name
@@ -332,6 +234,13 @@ def train(
     )
     model = make_model(agent_cfg, venv, seed=train_cfg.seed)
     callbacks: list[BaseCallback] = []
+    guards: list[BaseCallback] = []
+    if finetune.init_from is not None:
+        from controllers.finetune import finetune_callbacks, load_initial_weights
+
+        load_initial_weights(model, finetune)
+        guards = finetune_callbacks(finetune, train_cfg.seed)
+        callbacks += guards
     curriculum = None
     if train_cfg.curriculum:
         curriculum = CurriculumCallback(venv, schedule, train_cfg.timesteps)
@@ -369,12 +278,17 @@ def train(
         "elapsed_s": round(elapsed, 1),
         "stopped_by_time_limit": progress.stopped_by_time,
         "final_level": curriculum.level if curriculum else None,
+        "finetune": asdict(finetune) if finetune.init_from else None,
         "final_success_rate_100": progress.success_rate,
         "promotions": curriculum.promotions if curriculum else [],
         "command": command if command is not None else " ".join(["carnav", *sys.argv[1:]]),
         "versions": versions(),
         "created": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
+    if guards:
+        from controllers.finetune import finetune_summary
+
+        metadata["finetune_summary"] = finetune_summary(guards)
     sidecar_path(model_path).write_text(json.dumps(metadata, indent=2, default=_json_default))
     venv.close()
     return TrainResult(model, run_dir, model_path, metadata)
