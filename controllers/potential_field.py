@@ -47,6 +47,8 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from carnav_env.validate import check, positive, positive_or_inf
+
 STATUS_OFF = 0
 """Status: the obstacle exerts no force (out of range or receding)."""
 STATUS_ACTIVE = 1
@@ -60,17 +62,6 @@ def _vec2(name: str, value: ArrayLike) -> NDArray[np.float64]:
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be a finite 2-vector, got {value!r}")
     return arr
-
-
-def _positive(**values: float) -> None:
-    for name, value in values.items():
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-
-
-def _check_cap(f_max: float) -> None:
-    if not f_max > 0:  # inf allowed: no cap
-        raise ValueError(f"f_max must be > 0 (inf for no cap), got {f_max!r}")
 
 
 # --- attraction (Eqns 5–8) -------------------------------------------------------------
@@ -136,8 +127,8 @@ def attractive_force(
     Returns:
         ``(2,)`` force.
     """
-    if m_exp < 1 or n_exp < 1:
-        raise ValueError(f"m_exp and n_exp must be >= 1, got m_exp={m_exp!r}, n_exp={n_exp!r}")
+    check(m_exp >= 1, "attractive_force", "m_exp", m_exp, "must be >= 1")
+    check(n_exp >= 1, "attractive_force", "n_exp", n_exp, "must be >= 1")
     dp = _vec2("p_tar", p_tar) - _vec2("p", p)
     dv = _vec2("v_tar", v_tar) - _vec2("v", v)
     out = np.zeros(2)
@@ -207,7 +198,7 @@ def repulsive_potential(
         ``0`` (out of range or receding), ``η(1/(ρ_s − ρ_m) − 1/ρ_0)``, or ``inf`` in the
         "not defined" branch (``v_RO > 0`` and ``ρ_s ≤ ρ_m``).
     """
-    _positive(eta=eta, rho_0=rho_0, a_max=a_max)
+    positive("repulsive_potential", eta=eta, rho_0=rho_0, a_max=a_max)
     d_vec = _vec2("centre", centre) - _vec2("p", p)
     d = math.hypot(*d_vec)
     if d == 0.0:
@@ -294,10 +285,9 @@ def repulsive_force(
         ``((2,) force, status)`` with status one of :data:`STATUS_OFF`,
         :data:`STATUS_ACTIVE`, :data:`STATUS_EMERGENCY`.
     """
-    _positive(eta=eta, rho_0=rho_0, a_max=a_max, eps=eps)
-    _check_cap(f_max)
-    if v_switch > 0.0:
-        raise ValueError(f"v_switch must be <= 0, got {v_switch!r}")
+    positive("repulsive_force", eta=eta, rho_0=rho_0, a_max=a_max, eps=eps)
+    positive_or_inf("repulsive_force", f_max=f_max)
+    check(v_switch <= 0.0, "repulsive_force", "v_switch", v_switch, "must be <= 0")
     p_, v_, c_ = _vec2("p", p), _vec2("v", v), _vec2("centre", centre)
     fx, fy, _, status = _disc_force(
         p_[0],
@@ -351,7 +341,7 @@ def repulsive_jacobian(
     Raises:
         ValueError: in the "not defined" branch, where the force is a cap, not a gradient.
     """
-    _positive(eta=eta, rho_0=rho_0, a_max=a_max)
+    positive("repulsive_jacobian", eta=eta, rho_0=rho_0, a_max=a_max)
     p_, v_ = _vec2("p", p), _vec2("v", v)
     d_vec = _vec2("centre", centre) - p_
     d = math.hypot(*d_vec)
@@ -395,7 +385,7 @@ def central_difference_jacobian(
     Returns:
         ``(2, 2)`` Jacobian, rows = force components, columns = x, y.
     """
-    _positive(h=h)
+    positive("central_difference_jacobian", h=h)
     p_ = _vec2("p", p)
     jac = np.empty((2, 2))
     for j in range(2):
@@ -564,8 +554,8 @@ def cluster_repulsion(
         ``(P, 2)`` summed forces, ``(P,)`` summed potentials U_rep (Eqn 9; ``η(1/ε − 1/ρ_0)``
         where not defined) and ``(P,)`` int8 status, the worst over clusters.
     """
-    _positive(eta=eta, rho_0=rho_0, a_max=a_max, eps=eps)
-    _check_cap(f_max)
+    positive("cluster_repulsion", eta=eta, rho_0=rho_0, a_max=a_max, eps=eps)
+    positive_or_inf("cluster_repulsion", f_max=f_max)
     pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
     vel = np.ascontiguousarray(velocities, dtype=np.float64).reshape(-1, 2)
     cel = np.ascontiguousarray(cells, dtype=np.float64).reshape(-1, 2)
@@ -638,9 +628,8 @@ def goal_fade(
     Returns:
         ``(P, 2)`` faded forces.
     """
-    _positive(radius=radius)
-    if exponent < 1:
-        raise ValueError(f"exponent must be >= 1, got {exponent!r}")
+    positive("goal_fade", radius=radius)
+    check(exponent >= 1, "goal_fade", "exponent", exponent, "must be >= 1")
     f = np.asarray(forces, dtype=np.float64).reshape(-1, 2)
     u = np.asarray(potentials, dtype=np.float64).reshape(-1)
     rel = np.asarray(points, dtype=np.float64).reshape(-1, 2) - _vec2("goal", goal)

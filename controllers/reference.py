@@ -3,9 +3,10 @@
 ``PotentialFieldPolicy`` runs one control step of ALGORITHMS.md §4.7 behind the
 :class:`controllers.base.Policy` interface, perceiving only through the observation:
 
-1. Obstacles (§2.4 B): the egocentric crop is thresholded at ``round(255·τ)`` and split
-   into 8-connected clusters (``scipy.ndimage.label``); per cluster and per application
-   point the nearest cell is a disc of radius c/2, so ``ρ_s = d_RO − c/2 − r_b``.
+1. Obstacles (§2.4 B, :mod:`controllers.crop_obstacles`): the egocentric crop is
+   thresholded at ``round(255·τ)`` and split into 8-connected clusters
+   (``scipy.ndimage.label``); per cluster and per application point the nearest cell is a
+   disc of radius c/2, so ``ρ_s = d_RO − c/2 − r_b``.
 2. Forces (§3, §4.2): attraction (Eqns 5–8) on the front-axle midpoint only, repulsion
    (Eqns 9–10) on the front- and rear-axle midpoints, with the velocities of the last
    speed ``state["speed"]`` and the steering angle ``state["steer"]`` (§4.7 step 1); the
@@ -36,11 +37,12 @@ paper's controller as published):
   :func:`controllers.steering.steering_law`), so the steering never aims at an alignment its
   ±φ_max cannot reach.
 * Goal fade of the repulsion within ``goal_fade_radius`` of the goal (GNRON, §6.4).
-* Trap detection with a sub-goal escape (§6.1): when the goal distance has not shrunk by
-  ``trap_progress`` for ``trap_time`` seconds (farther than ``trap_min_goal_distance`` from
-  the goal), the attraction pulls for ``escape_time`` seconds towards the goal direction
-  rotated by ``escape_angle`` to the side where the repulsion already deflects the car from
-  the attraction (right if undecided); that side is kept for the whole escape.
+* Trap detection with a sub-goal escape (§6.1, :mod:`controllers.trap`): when the goal
+  distance has not shrunk by ``trap_progress`` for ``trap_time`` seconds (farther than
+  ``trap_min_goal_distance`` from the goal), the attraction pulls for ``escape_time``
+  seconds towards the goal direction rotated by ``escape_angle`` to the side where the
+  repulsion already deflects the car from the attraction (right if undecided); that side
+  is kept for the whole escape.
 
 **Moving obstacles and targets** (issue 8; off by default, so the static behaviour above
 is unchanged): with ``use_velocities`` the field uses Ge & Cui's relative velocities
@@ -67,12 +69,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from carnav_env.config import CarNavConfig
 from carnav_env.observation import (
     OBSTACLE_FIELDS,
-    OBSTACLE_INDEX,
     OBSTACLE_SLOTS,
     STATE_FIELDS,
     STATE_INDEX,
@@ -80,6 +80,7 @@ from carnav_env.observation import (
 )
 from carnav_env.validate import invalid
 from controllers.base import Observation, batch_size, episode_starts
+from controllers.crop_obstacles import CropObstacles
 from controllers.local_planner import (
     brake,
     desired_velocities,
@@ -97,12 +98,9 @@ from controllers.potential_field import (
     goal_fade,
 )
 from controllers.steering import steer_rate, steering_law, to_action
+from controllers.trap import TRAP_FIELDS, TrapDetector
 
-MEMORY_FIELDS: tuple[str, ...] = (
-    "best_distance",  # smallest goal distance since the last progress [m] (inf: fresh)
-    "stall_time",  # time without progress [s]
-    "escape_time",  # remaining escape time [s]
-    "escape_side",  # +1: the escape sub-goal lies left of the goal, −1: right
+MEMORY_FIELDS: tuple[str, ...] = TRAP_FIELDS + (
     "latch_front",  # 1 if the front point was repelled at the last decision
     "latch_rear",  # 1 if the rear point was repelled at the last decision
     "speed_filtered",  # low-pass filtered speed that enters the field [m/s] (nan: fresh)
@@ -110,7 +108,7 @@ MEMORY_FIELDS: tuple[str, ...] = (
 """Names of the columns of the policy's SB3 ``state``."""
 
 _M = {name: i for i, name in enumerate(MEMORY_FIELDS)}
-_EIGHT = np.ones((3, 3), dtype=bool)
+_TRAP = slice(0, len(TRAP_FIELDS))  # the trap detector's columns lead the memory row
 _MAY_BE_ZERO = (
     "alpha_v",
     "k_f2",
@@ -247,11 +245,6 @@ def fresh_memory(n: int) -> NDArray[np.float64]:
     return mem
 
 
-def _rotate(v: tuple[float, float], angle: float) -> tuple[float, float]:
-    c, s = math.cos(angle), math.sin(angle)
-    return c * v[0] - s * v[1], s * v[0] + c * v[1]
-
-
 class PotentialFieldPolicy:
     """The paper's reference policy behind SB3's ``predict`` (see the module docstring).
 
@@ -278,8 +271,6 @@ class PotentialFieldPolicy:
         if not isinstance(self.config, PotentialFieldConfig):
             raise ValueError(f"config must be a PotentialFieldConfig, got {self.config!r}")
         veh, grid, cfg = self.env_config.vehicle, self.env_config.grid, self.config
-        self._threshold = int(round(255 * grid.threshold))
-        self._coords = (np.arange(grid.crop_size) + 0.5 - 0.5 * grid.crop_size) * grid.cell
         self._h = cfg.jacobian_step if cfg.jacobian_step is not None else 0.25 * grid.cell
         half = 0.5 * veh.wheelbase
         self._front = (half, 0.0)
@@ -296,99 +287,39 @@ class PotentialFieldPolicy:
             + half
             + 2.0 * self._h
         )
+        self.crop_obstacles = CropObstacles(
+            threshold=int(round(255 * grid.threshold)),
+            coords=(np.arange(grid.crop_size) + 0.5 - 0.5 * grid.crop_size) * grid.cell,
+            reach=self._reach,
+            cell=grid.cell,
+            rho_0=cfg.rho_0,
+            a_max=cfg.a_max,
+            max_speed=veh.max_speed,
+            body_radius=veh.body_radius,
+            half_wheelbase=half,
+            jacobian_step=self._h,
+            use_velocities=cfg.use_velocities,
+            track_obstacles=cfg.track_obstacles,
+            moving_speed=cfg.moving_speed,
+        )
+        self.trap = TrapDetector(
+            stall_time=cfg.trap_time,
+            progress=cfg.trap_progress,
+            min_goal_distance=cfg.trap_min_goal_distance,
+            escape_time=cfg.escape_time,
+            escape_angle=cfg.escape_angle,
+        )
         self.last_diagnostics: dict[str, Any] | None = None
 
     def obstacle_cells(self, crop: NDArray) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-        """Obstacle cells of one crop and their cluster labels (§2.4 B).
-
-        Args:
-            crop: ``(S, S)`` or ``(1, S, S)`` crop, values ``round(255·P)``.
-
-        Returns:
-            ``(K, 2)`` body-frame centres [m] of the obstacle cells within reach of the axle
-            points, and ``(K,)`` cluster indices (8-connectivity over the whole crop).
-        """
-        img = np.asarray(crop)
-        img = img.reshape(img.shape[-2:])
-        lab, n = ndimage.label(img >= self._threshold, structure=_EIGHT)
-        if n == 0:
-            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        rows, cols = np.nonzero(lab)
-        x, y = self._coords[cols], self._coords[rows]
-        near = x * x + y * y <= self._reach * self._reach
-        return np.column_stack((x[near], y[near])), lab[rows[near], cols[near]].astype(np.int64) - 1
+        """Obstacle cells of one crop and their cluster labels (:meth:`CropObstacles.cells`)."""
+        return self.crop_obstacles.cells(crop)
 
     def moving_obstacles(
         self, cells: NDArray[np.float64], labels: NDArray[np.int64], obstacles: NDArray
     ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
-        """Crop clusters and tracked obstacles combined (see the module docstring).
-
-        A valid track *matches* every cluster with a cell within its radius plus one grid
-        cell of its centre; a cluster takes the velocity of its nearest matching track
-        (``use_velocities``, else 0). With ``track_obstacles`` a track becomes a cluster of
-        its own — one "cell" at its centre with its radius — when it matches nothing or
-        moves (≥ ``moving_speed``); a moving track's matched clusters are dropped. Tracks
-        beyond reach (ρ_0 plus the braking distance at the closing speed) are ignored.
-
-        Args:
-            cells: ``(K, 2)`` body-frame cell centres (:meth:`obstacle_cells`).
-            labels: ``(K,)`` their cluster indices.
-            obstacles: The observation's ``obstacles`` (flat or ``(OBSTACLE_SLOTS, 6)``).
-
-        Returns:
-            ``(cells, labels, radii, velocities)`` for :func:`cluster_repulsion`: cells and
-            labels (clusters may be missing), ``(C,)`` radius and ``(C, 2)`` v_obs per label.
-        """
-        cfg, veh = self.config, self.env_config.vehicle
-        cell = self.env_config.grid.cell
-        rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
-        rows = rows[rows[:, OBSTACLE_INDEX["valid"]] > 0.5]
-        n_lab = int(labels.max()) + 1 if labels.size else 0
-        radii = [0.5 * cell] * n_lab
-        velocities = [(0.0, 0.0)] * n_lab
-        nearest = np.full(n_lab, np.inf)
-        drop = np.zeros(n_lab, dtype=bool)
-        disc_cells, disc_radii, disc_velocities = [], [], []
-        for x, y, vx, vy, radius, _valid in rows:
-            speed = math.hypot(vx, vy)
-            v_obs = (vx, vy) if cfg.use_velocities else (0.0, 0.0)
-            d = np.hypot(cells[:, 0] - x, cells[:, 1] - y)
-            near = d <= radius + cell
-            matched = np.unique(labels[near])
-            for k in matched:
-                dk = d[near][labels[near] == k].min()
-                if dk < nearest[k]:
-                    nearest[k] = dk
-                    velocities[k] = v_obs
-            if not cfg.track_obstacles:
-                continue
-            moving = speed >= cfg.moving_speed
-            if moving:
-                drop[matched] = True
-            closing = veh.max_speed + (speed if cfg.use_velocities else 0.0)
-            reach = (
-                cfg.rho_0
-                + closing**2 / (2.0 * cfg.a_max)
-                + radius
-                + veh.body_radius
-                + 0.5 * veh.wheelbase
-                + 2.0 * self._h
-            )
-            if (moving or matched.size == 0) and math.hypot(x, y) <= reach:
-                disc_cells.append((x, y))
-                disc_radii.append(radius)
-                disc_velocities.append(v_obs)
-        keep = ~drop[labels]
-        cells, labels = cells[keep], labels[keep]
-        if disc_cells:
-            cells = np.vstack([cells, np.array(disc_cells)])
-            labels = np.concatenate([labels, n_lab + np.arange(len(disc_cells))])
-        return (
-            cells,
-            labels,
-            np.array(radii + disc_radii, dtype=np.float64),
-            np.array(velocities + disc_velocities, dtype=np.float64).reshape(-1, 2),
-        )
+        """Crop clusters and tracked obstacles combined (:meth:`CropObstacles.with_tracks`)."""
+        return self.crop_obstacles.with_tracks(cells, labels, obstacles)
 
     def decide(
         self,
@@ -396,6 +327,7 @@ class PotentialFieldPolicy:
         state: NDArray,
         memory: NDArray[np.float64],
         obstacles: NDArray | None = None,
+        attractor: tuple[float, float] | None = None,
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], dict[str, Any]]:
         """One control step (§4.7) for one observation.
 
@@ -405,6 +337,9 @@ class PotentialFieldPolicy:
             memory: This episode's memory row (:data:`MEMORY_FIELDS`).
             obstacles: The observation's ``obstacles`` (flat or ``(K, 6)`` rows), used with
                 ``use_velocities`` / ``track_obstacles``; ``None``: no tracks.
+            attractor: A body-frame point [m] the attraction pulls to instead of the goal
+                (a global route's look-ahead point); the goal fade and the trap detector
+                still use the goal. ``None``: the goal (the paper's controller).
 
         Returns:
             ``(action (2,) float32, new memory row, diagnostics dict)``.
@@ -432,11 +367,13 @@ class PotentialFieldPolicy:
         v_tar = (0.0, 0.0)
         if cfg.use_velocities:
             v_tar = (float(state[STATE_INDEX["goal_vx"]]), float(state[STATE_INDEX["goal_vy"]]))
+        if attractor is not None:
+            goal = (float(attractor[0]), float(attractor[1]))
         f_att = attractive_force(self._front, vf, goal, v_tar, **att)
         if cfg.trap_detection:
             distance = float(state[STATE_INDEX["goal_distance"]])
-            if self._update_trap(mem, distance, rep[0] + rep[5], f_att, dt):
-                goal = _rotate(goal, mem[_M["escape_side"]] * cfg.escape_angle)
+            if self.trap.update(mem[_TRAP], distance, rep[0] + rep[5], f_att, dt):
+                goal = self.trap.sub_goal(goal, mem[_TRAP])
                 f_att = attractive_force(self._front, vf, goal, v_tar, **att)
 
         if cfg.use_velocities and cfg.target_feedforward:
@@ -539,35 +476,6 @@ class PotentialFieldPolicy:
                 rep, pot, self._points, goal, cfg.goal_fade_radius, cfg.goal_fade_exponent
             )
         return rep, status
-
-    def _update_trap(
-        self,
-        mem: NDArray[np.float64],
-        goal_distance: float,
-        f_rep: NDArray[np.float64],
-        f_att: NDArray[np.float64],
-        dt: float,
-    ) -> bool:
-        """Advance the trap detector (§6.1); returns whether an escape is under way."""
-        cfg = self.config
-        mem[_M["escape_time"]] = max(mem[_M["escape_time"]] - dt, 0.0)
-        if goal_distance < mem[_M["best_distance"]] - cfg.trap_progress:
-            mem[_M["best_distance"]] = goal_distance
-            mem[_M["stall_time"]] = 0.0
-        else:
-            mem[_M["stall_time"]] += dt
-        if (
-            mem[_M["stall_time"]] >= cfg.trap_time - 0.5 * dt  # robust to summed dt
-            and goal_distance > cfg.trap_min_goal_distance
-            and mem[_M["escape_time"]] == 0.0
-        ):
-            # Escape on the side to which the repulsion already deflects the attraction.
-            lateral = f_att[0] * f_rep[1] - f_att[1] * f_rep[0]
-            mem[_M["escape_side"]] = 1.0 if lateral > 0.0 else -1.0
-            mem[_M["escape_time"]] = cfg.escape_time
-            mem[_M["stall_time"]] = 0.0
-            mem[_M["best_distance"]] = goal_distance
-        return bool(mem[_M["escape_time"]] > 0.0)
 
     def _obstacle_rows(self, observation: Observation, n: int) -> NDArray[np.float64] | None:
         """``(n, OBSTACLE_SLOTS, 6)`` tracks when the config uses them, else ``None``."""

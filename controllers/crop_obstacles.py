@@ -1,0 +1,154 @@
+"""Obstacles for the potential field from the observation (docs/ALGORITHMS.md §2.4 B).
+
+Two sources, both in the body frame of the estimated car centre (x forward, y left):
+
+* the egocentric crop (observation ``grid``): cells at or above ``round(255·τ)`` are
+  obstacle cells, split into 8-connected clusters (``scipy.ndimage.label``); only cells
+  within reach of the force application points are kept;
+* the tracked obstacles (observation ``obstacles``, issue 8): a valid track *matches*
+  every cluster with a cell within its radius plus one grid cell of its centre, and a
+  cluster takes the velocity of its nearest matching track; tracks that match nothing,
+  and moving ones in place of the clusters they match, become discs of their own.
+
+:class:`CropObstacles` holds the constants of both; the reference policy
+(:mod:`controllers.reference`) calls it once per decision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from carnav_env.observation import OBSTACLE_INDEX, OBSTACLE_SLOTS
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+@dataclass(frozen=True, eq=False)
+class CropObstacles:
+    """Obstacle cells of the crop and their combination with the tracked obstacles.
+
+    Attributes:
+        threshold: Obstacle byte ``round(255·τ)``.
+        coords: ``(S,)`` body-frame coordinate of each crop row/column centre [m].
+        reach: Cells farther than this from the car centre cannot repel [m].
+        cell: Grid cell c [m].
+        rho_0: Influence distance ρ_0 [m].
+        a_max: Deceleration a_max of the braking distance [m/s²].
+        max_speed: The car's speed limit [m/s].
+        body_radius: The car's body radius r_b [m].
+        half_wheelbase: ℓ/2, the axle points' distance from the centre [m].
+        jacobian_step: Central-difference step h of the repulsion Jacobian [m].
+        use_velocities: Clusters take the velocity of their matching track.
+        track_obstacles: Unmatched and moving tracks repel as discs.
+        moving_speed: A track at least this fast is moving [m/s].
+    """
+
+    threshold: int
+    coords: NDArray[np.float64]
+    reach: float
+    cell: float
+    rho_0: float
+    a_max: float
+    max_speed: float
+    body_radius: float
+    half_wheelbase: float
+    jacobian_step: float
+    use_velocities: bool = False
+    track_obstacles: bool = False
+    moving_speed: float = 0.3
+
+    def cells(self, crop: NDArray) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Obstacle cells of one crop and their cluster labels (§2.4 B).
+
+        Args:
+            crop: ``(S, S)`` or ``(1, S, S)`` crop, values ``round(255·P)``.
+
+        Returns:
+            ``(K, 2)`` body-frame centres [m] of the obstacle cells within :attr:`reach`,
+            and ``(K,)`` cluster indices (8-connectivity over the whole crop).
+        """
+        img = np.asarray(crop)
+        img = img.reshape(img.shape[-2:])
+        lab, n = ndimage.label(img >= self.threshold, structure=_EIGHT)
+        if n == 0:
+            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        rows, cols = np.nonzero(lab)
+        x, y = self.coords[cols], self.coords[rows]
+        near = x * x + y * y <= self.reach * self.reach
+        return np.column_stack((x[near], y[near])), lab[rows[near], cols[near]].astype(np.int64) - 1
+
+    def with_tracks(
+        self, cells: NDArray[np.float64], labels: NDArray[np.int64], obstacles: NDArray
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+        """Crop clusters and tracked obstacles combined (see the module docstring).
+
+        Tracks beyond reach (ρ_0 plus the braking distance at the closing speed, the
+        track's radius, r_b, ℓ/2 and 2h) are ignored.
+
+        Args:
+            cells: ``(K, 2)`` body-frame cell centres (:meth:`cells`).
+            labels: ``(K,)`` their cluster indices.
+            obstacles: The observation's ``obstacles`` (flat or ``(OBSTACLE_SLOTS, 6)``).
+
+        Returns:
+            ``(cells, labels, radii, velocities)`` for
+            :func:`controllers.potential_field.cluster_repulsion`: cells and labels
+            (clusters may be missing), ``(C,)`` radius and ``(C, 2)`` v_obs per label.
+        """
+        cell = self.cell
+        rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
+        rows = rows[rows[:, OBSTACLE_INDEX["valid"]] > 0.5]
+        n_lab = int(labels.max()) + 1 if labels.size else 0
+        radii = [0.5 * cell] * n_lab
+        velocities = [(0.0, 0.0)] * n_lab
+        nearest = np.full(n_lab, np.inf)
+        drop = np.zeros(n_lab, dtype=bool)
+        disc_cells, disc_radii, disc_velocities = [], [], []
+        for x, y, vx, vy, radius, _valid in rows:
+            speed = math.hypot(vx, vy)
+            v_obs = (vx, vy) if self.use_velocities else (0.0, 0.0)
+            d = np.hypot(cells[:, 0] - x, cells[:, 1] - y)
+            near = d <= radius + cell
+            matched = np.unique(labels[near])
+            for k in matched:
+                dk = d[near][labels[near] == k].min()
+                if dk < nearest[k]:
+                    nearest[k] = dk
+                    velocities[k] = v_obs
+            if not self.track_obstacles:
+                continue
+            moving = speed >= self.moving_speed
+            if moving:
+                drop[matched] = True
+            closing = self.max_speed + (speed if self.use_velocities else 0.0)
+            reach = (
+                self.rho_0
+                + closing**2 / (2.0 * self.a_max)
+                + radius
+                + self.body_radius
+                + self.half_wheelbase
+                + 2.0 * self.jacobian_step
+            )
+            if (moving or matched.size == 0) and math.hypot(x, y) <= reach:
+                disc_cells.append((x, y))
+                disc_radii.append(radius)
+                disc_velocities.append(v_obs)
+        keep = ~drop[labels]
+        cells, labels = cells[keep], labels[keep]
+        if disc_cells:
+            cells = np.vstack([cells, np.array(disc_cells)])
+            labels = np.concatenate([labels, n_lab + np.arange(len(disc_cells))])
+        return (
+            cells,
+            labels,
+            np.array(radii + disc_radii, dtype=np.float64),
+            np.array(velocities + disc_velocities, dtype=np.float64).reshape(-1, 2),
+        )
+
+
+__all__ = ["CropObstacles"]
