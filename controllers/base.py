@@ -40,8 +40,9 @@ to read it from any policy (SB3 models have none).
 **Factory.** :func:`make_policy` builds a policy by name (``potential-field``: the reference
 controller with the §6 remedies, ``potential-field-paper``: as published,
 ``potential-field-dynamic``: with tracked obstacles and Ge & Cui's relative velocities
-(issue 8), ``random``, or anything added with :func:`register_policy`) or loads a trained
-model from a path.
+(issue 8), ``potential-field-global``: a route on the sensor-built map followed by the
+field (needs the observation's ``map`` and ``map_pose``), ``random``, or anything added with
+:func:`register_policy`) or loads a trained model from a path.
 """
 
 from __future__ import annotations
@@ -185,6 +186,12 @@ def _make_potential_field_dynamic(env_config: CarNavConfig, **kw: Any) -> Policy
     return PotentialFieldPolicy(env_config, PotentialFieldConfig.dynamic(**kw))
 
 
+def _make_potential_field_global(env_config: CarNavConfig, **kw: Any) -> Policy:
+    from controllers.global_policy import GlobalPotentialFieldPolicy
+
+    return GlobalPotentialFieldPolicy(env_config, **kw)
+
+
 def _make_random(env_config: CarNavConfig, **kw: Any) -> Policy:
     return RandomPolicy(**kw)
 
@@ -192,6 +199,7 @@ def _make_random(env_config: CarNavConfig, **kw: Any) -> Policy:
 register_policy("potential-field", _make_potential_field)
 register_policy("potential-field-paper", _make_potential_field_paper)
 register_policy("potential-field-dynamic", _make_potential_field_dynamic)
+register_policy("potential-field-global", _make_potential_field_global)
 register_policy("random", _make_random)
 
 

@@ -62,19 +62,26 @@ class CropObstacles:
     track_obstacles: bool = False
     moving_speed: float = 0.3
 
-    def cells(self, crop: NDArray) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    def cells(
+        self, crop: NDArray, behind: float | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Obstacle cells of one crop and their cluster labels (§2.4 B).
 
         Args:
             crop: ``(S, S)`` or ``(1, S, S)`` crop, values ``round(255·P)``.
+            behind: Keep only the cells whose centre lies behind this body x [m] (where
+                the laser does not see now); ``None``: all.
 
         Returns:
             ``(K, 2)`` body-frame centres [m] of the obstacle cells within :attr:`reach`,
-            and ``(K,)`` cluster indices (8-connectivity over the whole crop).
+            and ``(K,)`` cluster indices (8-connectivity over the kept cells).
         """
         img = np.asarray(crop)
         img = img.reshape(img.shape[-2:])
-        lab, n = ndimage.label(img >= self.threshold, structure=_EIGHT)
+        mask = img >= self.threshold
+        if behind is not None:
+            mask &= (self.coords < behind)[None, :]
+        lab, n = ndimage.label(mask, structure=_EIGHT)
         if n == 0:
             return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
         rows, cols = np.nonzero(lab)
@@ -82,8 +89,35 @@ class CropObstacles:
         near = x * x + y * y <= self.reach * self.reach
         return np.column_stack((x[near], y[near])), lab[rows[near], cols[near]].astype(np.int64) - 1
 
+    def scan_clusters(
+        self, points: NDArray[np.float64], gap: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """The scan's returns within :attr:`reach`, split into clusters along the scan.
+
+        Consecutive returns (in beam order) belong to one cluster while they lie within
+        ``gap`` of each other.
+
+        Args:
+            points: ``(K, 2)`` body-frame return points [m], in beam order.
+            gap: Largest distance between neighbours of one cluster [m].
+
+        Returns:
+            ``(K', 2)`` points and ``(K',)`` cluster indices from 0.
+        """
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        pts = pts[pts[:, 0] ** 2 + pts[:, 1] ** 2 <= self.reach * self.reach]
+        if len(pts) == 0:
+            return pts, np.zeros(0, dtype=np.int64)
+        step = np.hypot(*np.diff(pts, axis=0).T)
+        labels = np.concatenate(([0], np.cumsum(step > gap))).astype(np.int64)
+        return pts, labels
+
     def with_tracks(
-        self, cells: NDArray[np.float64], labels: NDArray[np.int64], obstacles: NDArray
+        self,
+        cells: NDArray[np.float64],
+        labels: NDArray[np.int64],
+        obstacles: NDArray,
+        radii: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
         """Crop clusters and tracked obstacles combined (see the module docstring).
 
@@ -94,6 +128,7 @@ class CropObstacles:
             cells: ``(K, 2)`` body-frame cell centres (:meth:`cells`).
             labels: ``(K,)`` their cluster indices.
             obstacles: The observation's ``obstacles`` (flat or ``(OBSTACLE_SLOTS, 6)``).
+            radii: ``(C,)`` disc radius of each cluster's cells [m]; ``None``: c/2.
 
         Returns:
             ``(cells, labels, radii, velocities)`` for
@@ -104,7 +139,7 @@ class CropObstacles:
         rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
         rows = rows[rows[:, OBSTACLE_INDEX["valid"]] > 0.5]
         n_lab = int(labels.max()) + 1 if labels.size else 0
-        radii = [0.5 * cell] * n_lab
+        radii = [0.5 * cell] * n_lab if radii is None else [float(r) for r in radii[:n_lab]]
         velocities = [(0.0, 0.0)] * n_lab
         nearest = np.full(n_lab, np.inf)
         drop = np.zeros(n_lab, dtype=bool)

@@ -36,6 +36,9 @@ paper's controller as published):
 * Forward/backward decision of Eqn 17 by the body axis (see
   :func:`controllers.steering.steering_law`), so the steering never aims at an alignment its
   ±φ_max cannot reach.
+* A speed governor (§3.5, ``speed_governor``, off by default): u1 stays below the speed
+  from which braking at ``a_max`` stops each axle point ``governor_margin`` short of every
+  obstacle cell it closes in on.
 * Goal fade of the repulsion within ``goal_fade_radius`` of the goal (GNRON, §6.4).
 * Trap detection with a sub-goal escape (§6.1, :mod:`controllers.trap`): when the goal
   distance has not shrunk by ``trap_progress`` for ``trap_time`` seconds (farther than
@@ -96,6 +99,7 @@ from controllers.potential_field import (
     attractive_jacobian,
     cluster_repulsion,
     goal_fade,
+    speed_governor,
 )
 from controllers.steering import steer_rate, steering_law, to_action
 from controllers.trap import TRAP_FIELDS, TrapDetector
@@ -116,6 +120,7 @@ _MAY_BE_ZERO = (
     "speed_filter_time",
     "goal_fade_radius",
     "moving_speed",
+    "governor_margin",
 )
 
 
@@ -193,6 +198,24 @@ class PotentialFieldConfig:
     matches, and moving ones (≥ ``moving_speed``) in place of the clusters they match."""
     moving_speed: float = 0.3
     """A track at least this fast is moving [m/s] (static ones are ~0.05 m/s)."""
+    speed_governor: bool = False
+    """§3.5's speed governor (:func:`controllers.potential_field.speed_governor`): cap u1
+    (and the reverse speed) so that braking at ``a_max`` stops each axle point at least
+    ``governor_margin`` short of every crop cell and tracked disc it closes in on."""
+    governor_margin: float = 0.3
+    """d_safe of the speed governor [m]."""
+    scan_obstacles: bool = False
+    """Ahead of the scanner the obstacles are the current scan's returns (observation
+    ``scan``: exact surface points, clustered along the scan while neighbours lie within
+    ``scan_gap``) instead of the crop's cells, whose centres may lie up to a cell off the
+    surface; behind the scanner, where the laser sees nothing now, the crop's cells."""
+    scan_gap: float = 0.6
+    """Largest distance between neighbouring returns of one scan cluster [m]."""
+    brake_continues_only: bool = False
+    """The emergency brake of §3.5 holds back only a command that continues the last
+    motion (same sign, from ≥ 0.05 m/s): a car that stands or turns its direction
+    round is not closing in any more, so it may leave (the speed governor bounds any
+    approach). Off: every command is braked while the status is "emergency"."""
     target_feedforward: bool = True
     """With ``use_velocities``: add the uniform force ``v_tar/k_f1`` on the front point, so
     the car follows a moving target instead of trailing it by ``v_tar/(2α_p k_f1)``."""
@@ -302,6 +325,9 @@ class PotentialFieldPolicy:
             track_obstacles=cfg.track_obstacles,
             moving_speed=cfg.moving_speed,
         )
+        lid = self.env_config.lidar
+        angles = -0.5 * lid.fov + lid.angle_increment * np.arange(lid.n_beams)
+        self._beams = (np.cos(angles), np.sin(angles), lid.mount_x, lid.mount_y, lid.max_range)
         self.trap = TrapDetector(
             stall_time=cfg.trap_time,
             progress=cfg.trap_progress,
@@ -314,6 +340,13 @@ class PotentialFieldPolicy:
     def obstacle_cells(self, crop: NDArray) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Obstacle cells of one crop and their cluster labels (:meth:`CropObstacles.cells`)."""
         return self.crop_obstacles.cells(crop)
+
+    def scan_points(self, scan: NDArray) -> NDArray[np.float64]:
+        """Body-frame points ``(K, 2)`` [m] of a scan's returns (beams below max range)."""
+        cos_a, sin_a, mx, my, max_range = self._beams
+        r = np.asarray(scan, dtype=np.float64).reshape(-1)
+        hit = r < max_range
+        return np.column_stack((mx + r[hit] * cos_a[hit], my + r[hit] * sin_a[hit]))
 
     def moving_obstacles(
         self, cells: NDArray[np.float64], labels: NDArray[np.int64], obstacles: NDArray
@@ -328,6 +361,8 @@ class PotentialFieldPolicy:
         memory: NDArray[np.float64],
         obstacles: NDArray | None = None,
         attractor: tuple[float, float] | None = None,
+        speed_limit: float | None = None,
+        scan: NDArray | None = None,
     ) -> tuple[NDArray[np.float32], NDArray[np.float64], dict[str, Any]]:
         """One control step (§4.7) for one observation.
 
@@ -340,6 +375,9 @@ class PotentialFieldPolicy:
             attractor: A body-frame point [m] the attraction pulls to instead of the goal
                 (a global route's look-ahead point); the goal fade and the trap detector
                 still use the goal. ``None``: the goal (the paper's controller).
+            speed_limit: A cap on |u1| below the vehicle's [m/s] (a caller's speed
+                regulation), applied with the saturation; ``None``: none.
+            scan: The observation's ``scan`` ranges, used with ``scan_obstacles``.
 
         Returns:
             ``(action (2,) float32, new memory row, diagnostics dict)``.
@@ -356,7 +394,7 @@ class PotentialFieldPolicy:
         vr = (u1_field * math.cos(phi), 0.0)
 
         # 2. Repulsion at the nominal points and the stencil (§2.4 B, Eqn 10, §6.4).
-        rep, status = self._repulsion(crop, mem, vf, vr, goal, obstacles)
+        rep, status, cells, radii = self._repulsion(crop, mem, vf, vr, goal, obstacles, scan)
         emergency = bool(status[0] == STATUS_EMERGENCY or status[5] == STATUS_EMERGENCY)
         if cfg.switch_hysteresis > 0:
             mem[_M["latch_front"]] = float(status[0] != STATUS_OFF)
@@ -386,6 +424,23 @@ class PotentialFieldPolicy:
         xd, yd, thd = desired_velocities(force, moment, cfg.k_f1, cfg.k_f2)
         u1 = driving_speed(xd, yd, thd, 0.0, phi, veh.wheelbase, cfg.theta_weight)
         u1 = saturate_speed(u1, veh.max_speed, cfg.allow_reverse)
+        if speed_limit is not None:
+            u1 = min(max(u1, -speed_limit), speed_limit)
+        if cfg.speed_governor:
+            c, s = math.cos(phi), math.sin(phi)
+            ahead, behind = speed_governor(
+                (self._front, self._rear),
+                ((c, s), (c, 0.0)),
+                cells,
+                radii,
+                veh.body_radius,
+                a_max=cfg.a_max,
+                margin=cfg.governor_margin,
+                eps=cfg.clearance_floor,
+            )
+            u1 = min(max(u1, -behind), ahead)
+        if emergency and cfg.brake_continues_only:
+            emergency = abs(u1_prev) >= 0.05 and u1 * u1_prev > 0.0
         if emergency:
             u1 = brake(u1_prev, cfg.a_max, dt)
         elif cfg.limit_accel:
@@ -442,7 +497,9 @@ class PotentialFieldPolicy:
         vr: tuple[float, float],
         goal: tuple[float, float],
         obstacles: NDArray | None = None,
-    ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
+        scan: NDArray | None = None,
+    ) -> tuple[NDArray[np.float64], NDArray[np.int8], NDArray[np.float64], NDArray[np.float64]]:
+        """Repulsion and status at the 10 points, the obstacle cells and their radii."""
         cfg, veh = self.config, self.env_config.vehicle
         vel = np.empty((10, 2))
         vel[:5], vel[5:] = vf, vr
@@ -451,11 +508,26 @@ class PotentialFieldPolicy:
             v_switch[:5] = -cfg.switch_hysteresis
         if mem[_M["latch_rear"]] > 0:
             v_switch[5:] = -cfg.switch_hysteresis
-        cells, labels = self.obstacle_cells(crop)
+        half_cell = 0.5 * self.env_config.grid.cell
         extra: dict[str, NDArray[np.float64]] = {}
+        if cfg.scan_obstacles and scan is not None:
+            cells, labels = self.crop_obstacles.cells(crop, behind=self.env_config.lidar.mount_x)
+            n_crop = int(labels.max()) + 1 if labels.size else 0
+            pts, pl = self.crop_obstacles.scan_clusters(self.scan_points(scan), cfg.scan_gap)
+            n_scan = int(pl.max()) + 1 if pl.size else 0
+            cells = np.vstack([cells, pts])
+            labels = np.concatenate([labels, pl + n_crop])
+            radii = np.concatenate([np.full(n_crop, half_cell), np.zeros(n_scan)])
+            extra = {"cluster_radii": radii}
+        else:
+            cells, labels = self.obstacle_cells(crop)
+            radii = np.full(int(labels.max()) + 1 if labels.size else 0, half_cell)
         if (cfg.use_velocities or cfg.track_obstacles) and obstacles is not None:
-            cells, labels, radii, velocities = self.moving_obstacles(cells, labels, obstacles)
+            cells, labels, radii, velocities = self.crop_obstacles.with_tracks(
+                cells, labels, obstacles, radii if extra else None
+            )
             extra = {"cluster_radii": radii, "cluster_velocities": velocities}
+        cell_radii = radii[labels] if len(labels) else np.zeros(0)
         rep, pot, status = cluster_repulsion(
             self._points,
             vel,
@@ -475,7 +547,7 @@ class PotentialFieldPolicy:
             rep = goal_fade(
                 rep, pot, self._points, goal, cfg.goal_fade_radius, cfg.goal_fade_exponent
             )
-        return rep, status
+        return rep, status, cells, cell_radii
 
     def _obstacle_rows(self, observation: Observation, n: int) -> NDArray[np.float64] | None:
         """``(n, OBSTACLE_SLOTS, 6)`` tracks when the config uses them, else ``None``."""
@@ -539,6 +611,13 @@ class PotentialFieldPolicy:
                 f"row, got {observation['state']!r}"
             )
         tracks = self._obstacle_rows(observation, n)
+        scans = None
+        if self.config.scan_obstacles:
+            if "scan" not in observation:
+                raise ValueError(
+                    f"scan_obstacles needs the observation's 'scan'; keys: {sorted(observation)}"
+                )
+            scans = np.asarray(observation["scan"], dtype=np.float64).reshape(n, -1)
         if state is None:
             memory = fresh_memory(n)
         else:
@@ -550,7 +629,10 @@ class PotentialFieldPolicy:
         actions = np.empty((n, 2), dtype=np.float32)
         for i in range(n):
             rows = None if tracks is None else tracks[i]
-            actions[i], memory[i], diagnostics = self.decide(grids[i], states[i], memory[i], rows)
+            scan = scans[i] if scans is not None else None
+            actions[i], memory[i], diagnostics = self.decide(
+                grids[i], states[i], memory[i], rows, scan=scan
+            )
             if i == 0:
                 self.last_diagnostics = diagnostics
         return (actions[0] if single else actions), memory

@@ -1,0 +1,368 @@
+"""potential-field-global: the route's laws, replanning, no route, and whole episodes."""
+
+import math
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from map_adapter import MapWindow, map_window
+
+import carnav_env  # noqa: F401
+from carnav_env.config import CarNavConfig
+from carnav_env.metrics import StaticClearance
+from carnav_env.observation import OBSTACLE_FIELDS, OBSTACLE_SLOTS, STATE_FIELDS, STATE_INDEX
+from carnav_env.scenarios import Layout, box_polygon
+from controllers import make_policy
+from controllers.global_policy import GlobalPolicyConfig, GlobalPotentialFieldPolicy
+from controllers.planning import RoutePlanner, RoutePlannerConfig
+
+CFG = CarNavConfig()
+M, CELL = 128, CFG.grid.cell
+S = CFG.grid.crop_size
+
+
+def crop_of(window, pose):
+    """The egocentric crop of a window at a pose (nearest cell, the env's convention)."""
+    c = (np.arange(S) + 0.5 - 0.5 * S) * CELL
+    xb, yb = np.meshgrid(c, c)  # [row, col] = (y_b, x_b)
+    ct, st = math.cos(pose[2]), math.sin(pose[2])
+    wx = pose[0] + ct * xb - st * yb
+    wy = pose[1] + st * xb + ct * yb
+    col, row = np.floor(wx / CELL).astype(int), np.floor(wy / CELL).astype(int)
+    ok = (row >= 0) & (row < M) & (col >= 0) & (col < M)
+    crop = np.zeros((1, S, S), dtype=np.uint8)
+    crop[0][ok] = window[row[ok], col[ok]]
+    return crop
+
+
+def make_obs(window, pose, goal, speed=0.0, steer=0.0):
+    """A synthetic observation: a window, the pose in it and the goal in its frame."""
+    window = np.asarray(window, dtype=np.uint8)
+    dx, dy = goal[0] - pose[0], goal[1] - pose[1]
+    ct, st = math.cos(pose[2]), math.sin(pose[2])
+    gx, gy = ct * dx + st * dy, -st * dx + ct * dy
+    state = np.zeros(len(STATE_FIELDS), dtype=np.float32)
+    d = math.hypot(gx, gy)
+    for name, v in {
+        "goal_x": gx,
+        "goal_y": gy,
+        "goal_distance": d,
+        "goal_bearing_sin": gy / d,
+        "goal_bearing_cos": gx / d,
+        "speed": speed,
+        "steer": steer,
+    }.items():
+        state[STATE_INDEX[name]] = v
+    return {
+        "scan": np.full(CFG.lidar.n_beams, CFG.lidar.max_range, np.float32),
+        "grid": crop_of(window, pose),
+        "state": state,
+        "obstacles": np.zeros(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), np.float32),
+        "map": window[None].copy(),
+        "map_pose": np.array(pose, dtype=np.float32),
+    }
+
+
+def world_route(policy, obs):
+    """The diagnostics route in the window's frame."""
+    d = policy.last_diagnostics
+    x, y, th = (float(v) for v in obs["map_pose"])
+    r = np.asarray(d["route"]).reshape(-1, 2)
+    ct, st = math.cos(th), math.sin(th)
+    return np.column_stack((x + ct * r[:, 0] - st * r[:, 1], y + st * r[:, 0] + ct * r[:, 1]))
+
+
+def min_centre_distance(points, occupied, step=0.05):
+    """Independent check: smallest distance from route samples to occupied cell centres."""
+    centres = (np.argwhere(occupied)[:, ::-1] + 0.5) * CELL  # (x, y)
+    best = math.inf
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        n = max(2, int(math.dist(a, b) / step) + 1)
+        samples = a + np.linspace(0, 1, n)[:, None] * (b - a)
+        d = np.hypot(
+            samples[:, None, 0] - centres[None, :, 0], samples[:, None, 1] - centres[None, :, 1]
+        )
+        best = min(best, float(d.min()))
+    return best
+
+
+def passable_cells(points, lethal, step=0.05):
+    """Whether every sample of the polyline lies in a cell outside the inflation."""
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        n = max(2, int(math.dist(a, b) / step) + 1)
+        samples = a + np.linspace(0, 1, n)[:, None] * (b - a)
+        rows = np.floor(samples[:, 1] / CELL).astype(int)
+        cols = np.floor(samples[:, 0] / CELL).astype(int)
+        if lethal[rows, cols].any():
+            return False
+    return True
+
+
+def random_window(rng, n_discs=25):
+    win = np.zeros((M, M), dtype=np.uint8)
+    yy, xx = np.mgrid[0:M, 0:M]
+    for _ in range(n_discs):
+        cx, cy, r = rng.uniform(0, M), rng.uniform(0, M), rng.uniform(1, 6)
+        win[(xx - cx) ** 2 + (yy - cy) ** 2 <= r * r] = 255
+    return win
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_route_never_enters_an_inflated_cell(seed):
+    rng = np.random.default_rng(seed)
+    win = random_window(rng)
+    planner = RoutePlanner(RoutePlannerConfig(), CFG.vehicle, CELL, 128)
+    occ = win >= 128
+    # The impassable cells, computed independently: centre within the lethal radius of
+    # an occupied cell's centre.
+    centres = (np.argwhere(occ) + 0.5) * CELL
+    grid = (np.stack(np.mgrid[0:M, 0:M], axis=-1) + 0.5) * CELL
+    lethal = np.zeros((M, M), dtype=bool)
+    for c in centres:
+        lethal |= np.hypot(*(grid - c).transpose(2, 0, 1)) <= planner.lethal_radius
+    free = np.argwhere(~lethal)
+    start = tuple((free[rng.integers(len(free))][::-1] + 0.5) * CELL)
+    goal = tuple((free[rng.integers(len(free))][::-1] + 0.5) * CELL)
+    route = planner.plan(win, start, goal, heading=float(rng.uniform(-3, 3)))
+    if route.status != 0:
+        assert route.status == 1 and len(route.points) == 0
+        return
+    assert np.allclose(route.points[0], start) and np.allclose(route.points[-1], goal)
+    assert passable_cells(route.points, lethal)
+    # So no point of the route comes nearer to an obstacle centre than the contact radius.
+    assert min_centre_distance(route.points, occ) > planner.contact_radius
+
+
+def test_a_new_wall_across_the_route_is_replanned_around_at_once():
+    policy = GlobalPotentialFieldPolicy(CFG)
+    win = np.zeros((M, M), dtype=np.uint8)
+    pose, goal = (32.2, 32.2, 0.0), (52.2, 32.2)
+    obs = make_obs(win, pose, goal)
+    _, state = policy.predict(obs)
+    first = world_route(policy, obs)
+    assert policy.last_diagnostics["replanned"] == "first"
+    assert len(first) == 2  # free space: straight to the goal
+    _, state = policy.predict(obs, state)
+    assert policy.last_diagnostics["replanned"] is None  # nothing changed, no replan
+    wall = win.copy()
+    wall[50:80, 80:82] = 255  # x in [40, 41] m, y in [25, 40] m: across the route
+    obs = make_obs(wall, pose, goal)
+    _, state = policy.predict(obs, state)
+    d = policy.last_diagnostics
+    assert d["replanned"] == "blocked"
+    second = world_route(policy, obs)
+    occ = wall >= 128
+    assert min_centre_distance(second, occ) > policy.planner.contact_radius
+    assert np.sum(np.hypot(*np.diff(second, axis=0).T)) > 20.5  # a detour round the wall
+
+
+def ring(win, cx, cy, half):
+    """A closed square wall of half-side ``half`` cells round cell (cx, cy)."""
+    win[cy - half : cy + half + 1, cx - half] = 255
+    win[cy - half : cy + half + 1, cx + half] = 255
+    win[cy - half, cx - half : cx + half + 1] = 255
+    win[cy + half, cx - half : cx + half + 1] = 255
+    return win
+
+
+def test_an_enclosed_target_reports_no_route_brakes_and_keeps_replanning():
+    policy = GlobalPotentialFieldPolicy(CFG)
+    dt, a_max = CFG.dt, policy.config.local.a_max
+    win = ring(np.zeros((M, M), dtype=np.uint8), 100, 64, 6)
+    pose, goal = (32.2, 32.2, 0.0), (50.2, 32.2)
+    speed, state = 1.5, None
+    replans = []
+    for _ in range(30):
+        action, state = policy.predict(make_obs(win, pose, goal, speed=speed), state)
+        d = policy.last_diagnostics
+        assert d["no_route"] and d["route_status"] == "no-route" and len(d["route"]) == 0
+        assert d["lookahead"] is None
+        new_speed = float(action[0]) * CFG.vehicle.max_speed
+        assert new_speed == pytest.approx(max(speed - a_max * dt, 0.0), abs=1e-6)
+        assert action[1] == 0.0
+        speed = new_speed
+        replans.append(d["replanned"])
+    assert speed == 0.0
+    period = round(policy.config.replan_period / dt)
+    assert replans[0] == "first" and replans[period] == "no-route"
+    assert sum(r is not None for r in replans) == 1 + (len(replans) - 1) // period
+    # The map opens up (a door in the ring): the next replan finds the way in.
+    win[64, 94] = 0
+    win[63:66, 94] = 0
+    for _ in range(period):
+        action, state = policy.predict(make_obs(win, pose, goal), state)
+    d = policy.last_diagnostics
+    assert not d["no_route"] and d["route_status"] == "ok"
+    # Straight through the door (in line with the car and the goal), ending at the goal.
+    np.testing.assert_allclose(d["route"][-1], (goal[0] - pose[0], goal[1] - pose[1]), atol=1e-5)
+
+
+def test_a_target_inside_an_obstacle_is_goal_blocked():
+    policy = GlobalPotentialFieldPolicy(CFG)
+    win = np.zeros((M, M), dtype=np.uint8)
+    win[60:70, 95:105] = 255
+    action, _ = policy.predict(make_obs(win, (32.2, 32.2, 0.0), (50.2, 32.2), speed=1.0))
+    d = policy.last_diagnostics
+    assert d["no_route"] and d["route_status"] == "goal-blocked"
+    assert action[0] < 0.5  # braking from 1 m/s
+
+
+def test_a_shifted_window_keeps_the_route_without_a_replan():
+    policy = GlobalPotentialFieldPolicy(CFG)
+    rng = np.random.default_rng(4)
+    win = random_window(rng, 10)
+    win[56:72, 56:72] = 0  # keep the car's surroundings free
+    pose, goal = (32.3, 32.1, 0.4), (60.0, 50.0)
+    obs = make_obs(win, pose, goal)
+    _, state = policy.predict(obs)
+    before = world_route(policy, obs)
+    # The car moves 0.1 m east and the window's corner jumps one cell east, two north:
+    # the content moves one cell west, two south, and the pose in the window with it.
+    shifted = np.zeros_like(win)
+    shifted[:-2, :-1] = win[2:, 1:]
+    moved = (pose[0] + 0.1 - CELL, pose[1] - 2 * CELL, pose[2])
+    obs = make_obs(shifted, moved, (goal[0] - CELL, goal[1] - 2 * CELL))
+    _, state = policy.predict(obs, state)
+    assert policy.last_diagnostics["replanned"] is None
+    after = world_route(policy, obs) + [CELL, 2 * CELL]
+    np.testing.assert_allclose(after[1:], before[1:], atol=1e-9)
+
+
+def test_predict_batches_validates_and_is_registered():
+    policy = make_policy("potential-field-global", CFG)
+    assert isinstance(policy, GlobalPotentialFieldPolicy)
+    win = random_window(np.random.default_rng(1), 8)
+    win[56:72, 56:72] = 0
+    a = make_obs(win, (32.2, 32.2, 0.0), (50.0, 40.0), speed=0.5)
+    b = make_obs(win, (32.4, 32.3, 1.0), (20.0, 50.0))
+    batch = {k: np.stack([a[k], b[k]]) for k in a}
+    actions, state = policy.predict(batch, episode_start=np.array([True, True]))
+    single_a, _ = policy.predict(a)
+    single_b, _ = policy.predict(b)
+    assert np.array_equal(actions, np.stack([single_a, single_b]))
+    assert state.shape == (2, policy.width)
+    with pytest.raises(ValueError, match="map"):
+        policy.predict({k: v for k, v in a.items() if k != "map"})
+    with pytest.raises(ValueError, match="map_pose"):
+        policy.predict({**a, "map_pose": np.array([np.nan, 0, 0], np.float32)})
+    with pytest.raises(ValueError, match="GlobalPolicyConfig.lookahead"):
+        GlobalPolicyConfig(lookahead=0.0)
+    with pytest.raises(ValueError, match="RoutePlannerConfig.soft_radius"):
+        RoutePlannerConfig(soft_radius=-1.0)
+
+
+# --------------------------------------------------------------------- whole episodes
+@dataclass(frozen=True)
+class FixedScenario:
+    layout: Layout
+
+    def sample(self, rng):
+        return self.layout
+
+
+def drive(scenario, seed=0, steps=1200, scenario_options=None):
+    env = MapWindow(
+        gym.make(
+            "CarNav-v0",
+            scenario=scenario,
+            scenario_options=scenario_options,
+            max_episode_steps=steps,
+        )
+    )
+    policy = make_policy("potential-field-global", env.unwrapped.config)
+    obs, info = env.reset(seed=seed)
+    layout, veh = env.unwrapped.layout, env.unwrapped.config.vehicle
+    clearance = StaticClearance()
+    state, clear, speeds, diags = None, math.inf, [], []
+    while True:
+        action, state = policy.predict(obs, state)
+        diags.append(policy.last_diagnostics)
+        obs, _, terminated, truncated, info = env.step(action)
+        speeds.append(info["speed"])
+        clear = min(clear, clearance(info["pose"], layout, veh, layout.walls))
+        if terminated or truncated:
+            break
+    env.close()
+    return info, clear, np.array(speeds), diags
+
+
+def test_paper_is_reached_with_half_a_metre_of_clearance():
+    info, clear, _, _ = drive("paper")
+    assert info["goal_reached"] and not info["collision"]
+    assert clear >= 0.5
+
+
+@pytest.mark.parametrize(
+    "kind, seed", [("pocket", 1), ("wall-gap", 2), ("curtain", 3), ("corridor", 4)]
+)
+def test_each_trap_kind_is_solved(kind, seed):
+    info, clear, _, _ = drive("trap", seed, scenario_options={"kind": kind, "difficulty": 1.0})
+    assert info["goal_reached"] and not info["collision"] and clear > 0.0
+
+
+@pytest.mark.xfail(
+    reason="reversing out of a corridor narrower than the turning circle: the front swings "
+    "into the wall while the car turns towards a look-ahead point round the corner",
+    strict=False,
+)
+def test_the_car_reverses_out_of_a_dead_end():
+    # The car faces the closed end of a corridor 2.6 m wide (less than its turning
+    # circle); the target lies behind it.
+    walls = (
+        box_polygon(3.5, 1.5, 9.0, 0.4),
+        box_polygon(3.5, -1.5, 9.0, 0.4),
+        box_polygon(8.2, 0.0, 0.4, 3.4),
+    )
+    layout = Layout(np.zeros((0, 3)), walls, (4.0, 0.0, 0.0), (-8.0, 4.0), (-16, -10, 12, 10), True)
+    info, clear, speeds, _ = drive(FixedScenario(layout), steps=900)
+    assert info["goal_reached"] and not info["collision"]
+    assert speeds.min() < -0.5  # it backed out
+
+
+def test_an_enclosed_target_in_the_env_stops_the_car():
+    ring_walls = (
+        box_polygon(15.0, 3.0, 6.4, 0.4),
+        box_polygon(15.0, -3.0, 6.4, 0.4),
+        box_polygon(12.0, 0.0, 0.4, 6.4),
+        box_polygon(18.0, 0.0, 0.4, 6.4),
+    )
+    layout = Layout(
+        np.zeros((0, 3)), ring_walls, (0.0, 0.0, 0.0), (15.0, 0.0), (-10, -15, 30, 15), True
+    )
+    info, clear, speeds, diags = drive(FixedScenario(layout), steps=800)
+    assert not info["collision"] and not info["goal_reached"]
+    assert diags[-1]["no_route"] and speeds[-1] == 0.0
+    assert np.all(speeds[-20:] == 0.0)
+
+
+def test_episodes_are_deterministic():
+    a = drive("trap", 9, steps=120)
+    b = drive("trap", 9, steps=120)
+    assert np.array_equal(a[2], b[2]) and np.array_equal(a[0]["pose"], b[0]["pose"])
+
+
+def test_the_adapter_window_follows_the_contract():
+    env = MapWindow(gym.make("CarNav-v0", scenario="paper"))
+    obs, info = env.reset(seed=0)
+    for _ in range(30):
+        obs, _, _, _, info = env.step(np.array([0.5, 0.2], np.float32))
+    assert obs["map"].shape == (1, M, M) and obs["map"].dtype == np.uint8
+    grid = env.unwrapped.perception.grid
+    spec = grid.spec
+    x, y, th = info["estimated_pose"]
+    px, py, pth = obs["map_pose"]
+    corner = (x - px, y - py)
+    ix0 = round((corner[0] - spec.x_min) / spec.cell)
+    iy0 = round((corner[1] - spec.y_min) / spec.cell)
+    assert corner[0] == pytest.approx(spec.x_min + ix0 * spec.cell, abs=1e-4)  # on the lattice
+    assert 0.5 * M * CELL <= px < 0.5 * M * CELL + CELL and pth == pytest.approx(th)
+    p8 = np.rint(255 * grid.probability("seen").astype(np.float64)).astype(np.uint8)
+    r0, c0 = max(iy0, 0), max(ix0, 0)
+    sub = p8[r0 : iy0 + M, c0 : ix0 + M]
+    assert np.array_equal(
+        obs["map"][0, r0 - iy0 : r0 - iy0 + sub.shape[0], c0 - ix0 : c0 - ix0 + sub.shape[1]], sub
+    )
+    assert obs["map"].max() > 0  # the discs are mapped
+    window, pose = map_window(grid, info["estimated_pose"])
+    assert np.array_equal(window, obs["map"]) and np.array_equal(pose, obs["map_pose"])
