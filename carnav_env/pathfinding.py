@@ -2,11 +2,9 @@
 
 Pure functions on arrays indexed ``[row, col]`` = ``[iy, ix]`` (row = +y, north; col = +x,
 east), so they serve both the planner on the sensor-built map (``controllers.planning``)
-and the scenarios' checks on the ground truth (solvability, shortest paths for SPL):
+and the checks on a layout's ground truth (:mod:`carnav_env.layout_routes`: solvability,
+shortest paths for SPL):
 
-* :func:`clearance_field` rasterises a scenario layout (discs, convex polygons, walls)
-  onto a lattice as the exact signed distance from each cell centre to the nearest
-  obstacle (negative inside one).
 * :func:`obstacle_distance` (Euclidean distance transform, ``scipy.ndimage``) and
   :func:`step_costs` inflate an occupancy mask: cells nearer than a lethal radius to an
   obstacle cell are forbidden (``inf``); within a soft radius the cost per metre grows
@@ -22,24 +20,18 @@ and the scenarios' checks on the ground truth (solvability, shortest paths for S
   chain taut with line-of-sight checks (:func:`line_of_sight`), :func:`path_length`
   measures a polyline and :func:`first_contact` finds where one comes too close to an
   occupied cell (a route that a new obstacle blocks).
-* :func:`shortest_path` chains them on a layout's ground truth, inflated for the
-  footprint.
-
 Hot loops are numba kernels (``cache=True``, no fastmath).
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
-
-if TYPE_CHECKING:
-    from carnav_env.scenarios import Layout
 
 SQRT2 = math.sqrt(2.0)
 
@@ -95,86 +87,6 @@ class Lattice(NamedTuple):
     def contains(self, row: int, col: int) -> bool:
         """Whether ``(row, col)`` is a cell of the lattice."""
         return 0 <= row < self.ny and 0 <= col < self.nx
-
-
-# ------------------------------------------------------------------ ground-truth raster
-@numba.njit(cache=True, inline="always")
-def _point_segment(px, py, ax, ay, bx, by):
-    abx, aby = bx - ax, by - ay
-    ll = abx * abx + aby * aby
-    t = 0.0
-    if ll > 0.0:
-        t = min(max(((px - ax) * abx + (py - ay) * aby) / ll, 0.0), 1.0)
-    return math.hypot(px - (ax + t * abx), py - (ay + t * aby))
-
-
-@numba.njit(cache=True)
-def _clearance_kernel(x0, y0, cell, circles, vertices, starts, segments, out):  # noqa: D103
-    ny, nx = out.shape
-    for iy in range(ny):
-        py = y0 + (iy + 0.5) * cell
-        for ix in range(nx):
-            px = x0 + (ix + 0.5) * cell
-            best = math.inf
-            for k in range(circles.shape[0]):
-                d = math.hypot(px - circles[k, 0], py - circles[k, 1]) - circles[k, 2]
-                best = min(best, d)
-            for p in range(starts.shape[0] - 1):
-                a, b = starts[p], starts[p + 1]
-                inside = True
-                edge = math.inf
-                for i in range(a, b):
-                    j = i + 1 if i + 1 < b else a
-                    ex, ey = vertices[j, 0] - vertices[i, 0], vertices[j, 1] - vertices[i, 1]
-                    if ex * (py - vertices[i, 1]) - ey * (px - vertices[i, 0]) < 0.0:
-                        inside = False
-                    d = _point_segment(
-                        px, py, vertices[i, 0], vertices[i, 1], vertices[j, 0], vertices[j, 1]
-                    )
-                    edge = min(edge, d)
-                best = min(best, -edge if inside else edge)
-            for k in range(segments.shape[0]):
-                d = _point_segment(
-                    px, py, segments[k, 0], segments[k, 1], segments[k, 2], segments[k, 3]
-                )
-                best = min(best, d)
-            out[iy, ix] = best
-
-
-def clearance_field(
-    layout: Layout, lattice: Lattice, walls: bool | None = None
-) -> NDArray[np.float64]:
-    """Signed distance [m] from each cell centre to the layout's nearest static obstacle.
-
-    Discs count by their rim, convex polygons as filled (negative inside), the boundary
-    walls (``layout.walls`` unless ``walls`` says otherwise) as segments. Movers are
-    ignored. ``inf`` where there is no obstacle at all.
-
-    Args:
-        layout: A scenario layout (``circles``, ``polygons``, ``wall_segments()``).
-        lattice: Where to sample.
-        walls: Include the boundary walls; default ``layout.walls``.
-
-    Returns:
-        ``(ny, nx)`` float64.
-    """
-    walls = layout.walls if walls is None else walls
-    polys = [np.ascontiguousarray(p, dtype=np.float64).reshape(-1, 2) for p in layout.polygons]
-    vertices = np.vstack(polys) if polys else np.zeros((0, 2))
-    starts = np.cumsum([0] + [len(p) for p in polys]).astype(np.int64)
-    segs = layout.wall_segments() if walls else np.zeros((0, 4))
-    out = np.empty((lattice.ny, lattice.nx))
-    _clearance_kernel(
-        float(lattice.x_min),
-        float(lattice.y_min),
-        float(lattice.cell),
-        np.ascontiguousarray(layout.circles, dtype=np.float64).reshape(-1, 3),
-        vertices,
-        starts,
-        np.ascontiguousarray(segs, dtype=np.float64).reshape(-1, 4),
-        out,
-    )
-    return out
 
 
 # ------------------------------------------------------------------------- inflation
@@ -707,65 +619,8 @@ def first_contact(
     )
 
 
-# ------------------------------------------------------------------ ground-truth routes
-class GroundTruthRoute(NamedTuple):
-    """A shortest collision-free route on a layout's ground truth."""
-
-    length: float
-    """Length of the taut route from start to goal [m]; ``inf`` when there is none."""
-    points: NDArray[np.float64]
-    """``(m, 2)`` world vertices (x, y) from the start to the goal; empty without a route."""
-
-
-def shortest_path(
-    layout: Layout,
-    radius: float,
-    cell: float = 0.25,
-    start: tuple[float, float] | None = None,
-    goal: tuple[float, float] | None = None,
-    walls: bool | None = None,
-) -> GroundTruthRoute:
-    """Shortest route of a disc of ``radius`` on the layout's static obstacles.
-
-    The layout is rasterised (:func:`clearance_field`) on a lattice of side ``cell``
-    over its bounds; cells whose centre lies within ``radius`` of an obstacle are
-    impassable; the 8-connected Dijkstra route (unit step costs) is pulled taut
-    (:func:`shortcut`). The start and goal points are joined to their cells' centres.
-
-    Args:
-        layout: The scenario layout (ground truth).
-        radius: Inflation radius, e.g. half the car's width plus a margin [m].
-        cell: Lattice cell [m].
-        start: Start point; default the layout's start.
-        goal: Goal point; default the layout's target.
-        walls: Include the boundary walls; default ``layout.walls``.
-
-    Returns:
-        :class:`GroundTruthRoute` (length ``inf`` when the goal is unreachable).
-    """
-    lat = Lattice.covering(layout.bounds, cell, margin=2.0 * cell)
-    start = tuple(layout.start[:2]) if start is None else start
-    goal = tuple(layout.target) if goal is None else goal
-    clear = clearance_field(layout, lat, walls)
-    blocked = clear <= radius
-    sr, sc = lat.cell_of(*start)
-    gr, gc = lat.cell_of(*goal)
-    none = GroundTruthRoute(math.inf, np.zeros((0, 2)))
-    if not (lat.contains(sr, sc) and lat.contains(gr, gc)) or blocked[sr, sc] or blocked[gr, gc]:
-        return none
-    cost = np.where(blocked, np.inf, 1.0)
-    nav = navigation_function(cost, [[gr, gc, 0.0]], cell)
-    cells = extract_path(nav, (sr, sc))
-    if len(cells) == 0:
-        return none
-    taut = shortcut(blocked, cells)
-    pts = np.vstack([start, lat.centres(taut), goal])
-    return GroundTruthRoute(path_length(pts), pts)
-
-
 __all__ = [
     "Lattice",
-    "clearance_field",
     "obstacle_distance",
     "step_costs",
     "NavigationFunction",
@@ -778,6 +633,4 @@ __all__ = [
     "shortcut",
     "path_length",
     "first_contact",
-    "GroundTruthRoute",
-    "shortest_path",
 ]

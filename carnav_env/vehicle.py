@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from carnav_env.config import VehicleParams
+from carnav_env.geometry import wrap_angle
 
 X, Y, THETA, BETA = 0, 1, 2, 3
 
@@ -87,7 +88,8 @@ def integrate(state, u1, steer_rate, wheelbase, max_steer, dt, n_steps, use_rk4)
         else:
             s = euler_step(s, u1, steer_rate, wheelbase, dt)
         _clamp_steer(s, max_steer)
-        out[k] = s
+        for j in range(4):  # not out[k] = s: numba's row-assignment overload costs ~4 s to compile
+            out[k, j] = s[j]
     return out
 
 
@@ -108,7 +110,7 @@ def rear_axle_point(state: NDArray[np.float64], params: VehicleParams) -> NDArra
 
 def steering_angle(state: NDArray[np.float64]) -> float:
     """Steering angle φ = β − θ [rad], wrapped to [-π, π)."""
-    return (float(state[BETA] - state[THETA]) + math.pi) % (2 * math.pi) - math.pi
+    return wrap_angle(float(state[BETA] - state[THETA]))
 
 
 def state_from_centre(

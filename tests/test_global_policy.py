@@ -6,7 +6,6 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 import pytest
-from map_adapter import MapWindow, map_window
 
 import carnav_env  # noqa: F401
 from carnav_env.config import CarNavConfig
@@ -15,6 +14,7 @@ from carnav_env.observation import OBSTACLE_FIELDS, OBSTACLE_SLOTS, STATE_FIELDS
 from carnav_env.scenarios import Layout, box_polygon
 from controllers import make_policy
 from controllers.global_policy import GlobalPolicyConfig, GlobalPotentialFieldPolicy
+from controllers.map_adapter import MapWindow, map_window
 from controllers.planning import RoutePlanner, RoutePlannerConfig
 
 CFG = CarNavConfig()

@@ -8,6 +8,7 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from carnav_env import layout_routes as lr
 from carnav_env import pathfinding as pf
 from carnav_env.scenarios import Layout, box_polygon, make_scenario
 
@@ -75,7 +76,7 @@ def test_no_local_minimum_on_the_ground_truth(name, seed):
     """Every reachable free cell but the goal has a strictly lower neighbour it can move to."""
     layout = make_scenario(name, difficulty=1.0).sample(np.random.default_rng(seed))
     lat = pf.Lattice.covering(layout.bounds, 0.5, margin=1.0)
-    clear = pf.clearance_field(layout, lat)
+    clear = lr.clearance_field(layout, lat)
     cost = pf.step_costs(clear, 0.6, 2.0, 3.0)
     goal = lat.cell_of(*layout.target)
     nav = pf.navigation_function(cost, [[*goal, 0.0]], lat.cell)
@@ -224,7 +225,7 @@ def test_clearance_field_matches_an_independent_computation(name):
     for seed in range(3):
         layout = make_scenario(name, difficulty=1.0).sample(np.random.default_rng(seed))
         lat = pf.Lattice.covering(layout.bounds, 0.4, margin=1.0)
-        got = pf.clearance_field(layout, lat)
+        got = lr.clearance_field(layout, lat)
         np.testing.assert_allclose(got, numpy_clearance(layout, lat), atol=1e-9)
         assert (got < 0).any()  # some cell centres lie inside an obstacle
 
@@ -246,7 +247,7 @@ def test_shortest_path_on_a_wall_with_a_gap():
     # A wall across the arena at x = 10 with a gap at y in [4, 6]; start (0, 0), goal (20, 0).
     wall = (box_polygon(10.0, -5.0, 0.4, 18.0), box_polygon(10.0, 8.0, 0.4, 4.0))
     layout = Layout(np.zeros((0, 3)), wall, (0.0, 0.0, 0.0), (20.0, 0.0), (-2, -14, 22, 10), True)
-    route = pf.shortest_path(layout, 0.5, cell=0.1)
+    route = lr.shortest_path(layout, 0.5, cell=0.1)
     # Taut: round the gap's lower corners (inflated by 0.5 m), then straight to the goal.
     corner = (10.0, 4.0 + 0.5)  # through this point the path is a little too short
     lower = math.dist((0, 0), corner) + math.dist(corner, (20, 0))
@@ -255,7 +256,7 @@ def test_shortest_path_on_a_wall_with_a_gap():
     assert 4.0 < crossing[1] < 6.0
     closed = Layout(np.zeros((0, 3)), (box_polygon(10, -2, 0.4, 24),), (0, 0, 0), (20, 0),
                     (-2, -14, 22, 10), True)  # fmt: skip
-    assert math.isinf(pf.shortest_path(closed, 0.5).length)
+    assert math.isinf(lr.shortest_path(closed, 0.5).length)
 
 
 def test_step_costs_and_bad_radii():

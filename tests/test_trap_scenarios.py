@@ -9,6 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import carnav_env  # noqa: F401
+from carnav_env import layout_routes as lr
 from carnav_env import pathfinding as pf
 from carnav_env.config import VehicleParams
 from carnav_env.metrics import min_clearance
@@ -24,7 +25,7 @@ def straight_line_clearance(layout: Layout) -> float:
     best = math.inf
     for p in pts:
         sample = pf.Lattice(p[0] - 0.5 * lat.cell, p[1] - 0.5 * lat.cell, lat.cell, 1, 1)
-        best = min(best, float(pf.clearance_field(layout, sample, walls=False)[0, 0]))
+        best = min(best, float(lr.clearance_field(layout, sample, walls=False)[0, 0]))
     return best
 
 
@@ -36,7 +37,7 @@ def test_every_layout_is_solvable_and_blocks_the_straight_line(kind, difficulty)
     for seed in range(6):
         lay = scen.sample(np.random.default_rng(seed))
         assert lay.walls
-        route = pf.shortest_path(lay, scen.solvable_radius)
+        route = lr.shortest_path(lay, scen.solvable_radius)
         assert math.isfinite(route.length)
         straight = math.dist(lay.start[:2], lay.target)
         assert route.length > straight  # the obstacles are in the way ...
@@ -44,7 +45,7 @@ def test_every_layout_is_solvable_and_blocks_the_straight_line(kind, difficulty)
         # Start footprint and target clear of every obstacle.
         assert min_clearance(np.array(lay.start), lay, veh, walls=True) > 0.5
         target_lat = pf.Lattice(lay.target[0] - 0.05, lay.target[1] - 0.05, 0.1, 1, 1)
-        assert pf.clearance_field(lay, target_lat)[0, 0] > 2.0
+        assert lr.clearance_field(lay, target_lat)[0, 0] > 2.0
         x0, y0, x1, y1 = lay.bounds
         assert x0 < lay.target[0] < x1 and y0 < lay.target[1] < y1
 
@@ -121,7 +122,7 @@ def test_the_reference_field_is_trapped_where_a_route_exists():
     env = gym.make("CarNav-v0", scenario="trap", scenario_options={"kind": "pocket"})
     policy = make_policy("potential-field-paper", env.unwrapped.config)
     obs, _ = env.reset(seed=4)
-    assert math.isfinite(pf.shortest_path(env.unwrapped.layout, 0.75).length)
+    assert math.isfinite(lr.shortest_path(env.unwrapped.layout, 0.75).length)
     state = None
     for _ in range(600):
         action, state = policy.predict(obs, state)

@@ -11,7 +11,7 @@ GNSS + IMU pose estimate in ``info["estimated_pose"]``), exactly as specified:
   below the car's cell.
 * ``map_pose``: float32 ``(x, y, θ)`` of the estimated pose relative to that corner.
 
-Delete this module once the observation has the keys.
+Delete this module once the env's observation has the keys (``CarNavConfig.map``).
 """
 
 from __future__ import annotations
@@ -69,9 +69,11 @@ class MapWindow(gym.Wrapper):
         return {**obs, "map": window, "map_pose": pose}
 
     def reset(self, **kwargs):
+        """Reset the env; the observation gains the two keys."""
         obs, info = self.env.reset(**kwargs)
         return self._add(obs, info), info
 
     def step(self, action):
+        """Step the env; the observation gains the two keys."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         return self._add(obs, info), reward, terminated, truncated, info
