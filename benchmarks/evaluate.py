@@ -2,10 +2,12 @@
 
 The suite (``controllers.evaluation.SuiteConfig``) is the paper's scenarios plus
 ``random`` layouts at several difficulty levels (≥ 200 by default) and a dynamic section
-(``crossing``, ``moving-target`` and ``dynamic``), each episode a fixed reset seed. Per
+(``crossing``, ``moving-target`` and ``dynamic``) and a ``trap`` section (issue 14),
+each episode a fixed reset seed. Per
 policy and group it reports success, collision and timeout rates (Wilson score
 intervals), mean time to goal (Student t), median time to goal (percentile bootstrap),
-path length over the straight start–target distance (t), minimum clearance (t, and the
+path length over the straight start–target distance (t), SPL (success weighted by path
+length, t), minimum clearance (t, and the
 worst episode) and decisions per second (t), and writes ``evaluation.md``,
 ``evaluation.csv``, ``episodes.csv`` and two plots::
 
@@ -62,6 +64,8 @@ class EvaluateOptions:
     """First random-layout seed."""
     dynamic_layouts: int = 20
     """Layouts per dynamic scenario (crossing, moving-target, dynamic; 0 skips them)."""
+    trap_layouts: int = 100
+    """Trap layouts (pockets, off-axis gaps, disc curtains, corridors; 0 skips them)."""
     examples: int = 3
     """Random examples in trajectories.png."""
     chunk_size: int = 10
@@ -112,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
             opts.layouts_per_difficulty,
             opts.seed,
             dynamic_layouts=opts.dynamic_layouts,
+            trap_layouts=opts.trap_layouts,
         )
         env_config = None
         if opts.config:
@@ -146,6 +151,12 @@ def run(args: argparse.Namespace) -> int:
                 if suite.dynamic_layouts
                 else ""
             )
+            + (
+                f" + {suite.trap_layouts} trap layouts × difficulty "
+                f"{list(suite.trap_difficulties)} (seeds {suite.trap_seed}…)"
+                if suite.trap_layouts
+                else ""
+            )
         ),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load {load:.1f}, "
         f"{'Ray ' + opts.ray if opts.ray else 'one process'}, {elapsed:.0f} s wall",
@@ -154,12 +165,12 @@ def run(args: argparse.Namespace) -> int:
     files = write_outputs(Path(opts.out), records, episodes, header, env_config, opts.plots)
     if opts.json:
         Path(opts.json).write_text(json.dumps(records, indent=1, default=str))
-    rows = [r for r in summary_table(records) if r["group"] in ("random", "all")]
+    rows = [r for r in summary_table(records) if r["group"] in ("random", "trap", "all")]
     for r in rows:
         print(
             f"{r['policy']:<16} {r['group']:<8} n={int(r['n']):<4} "
             f"success {format_rate(r, 'success')}  collision {format_rate(r, 'collision')}  "
-            f"timeout {format_rate(r, 'timeout')}"
+            f"timeout {format_rate(r, 'timeout')}  SPL {r['spl']:.3f}"
         )
     for k, v in files.items():
         print(f"{k}: {v}")

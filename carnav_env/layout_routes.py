@@ -114,7 +114,8 @@ def shortest_path(
     The layout is rasterised (:func:`clearance_field`) on a lattice of side ``cell``
     over its bounds; cells whose centre lies within ``radius`` of an obstacle are
     impassable; the 8-connected Dijkstra route (unit step costs) is pulled taut
-    (:func:`shortcut`). The start and goal points are joined to their cells' centres.
+    (:func:`carnav_env.pathfinding.shortcut`); the start and goal points take the place of
+    their cells' centres (so the route is exact to within the cells' size).
 
     Args:
         layout: The scenario layout (ground truth).
@@ -143,7 +144,7 @@ def shortest_path(
     if len(cells) == 0:
         return none
     taut = pf.shortcut(blocked, cells)
-    pts = np.vstack([start, lat.centres(taut), goal])
+    pts = np.vstack([start, lat.centres(taut[1:-1]), goal])
     return GroundTruthRoute(pf.path_length(pts), pts)
 
 

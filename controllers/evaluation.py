@@ -31,7 +31,7 @@ import numpy as np
 import carnav_env  # noqa: F401  (registers the env ids)
 from carnav_env.config import CarNavConfig
 from carnav_env.metrics import StaticClearance
-from carnav_env.validate import check, integer, invalid
+from carnav_env.validate import check, integer, invalid, is_number
 from controllers.registry import make_policy, policy_kind, policy_names, prepare_env
 from controllers.rl_config import sidecar_path
 
@@ -50,6 +50,9 @@ class EpisodeResult:
     straight_distance: float
     steps: int
     decisions_per_second: float
+    shortest_path: float = math.nan
+    """Length of the shortest collision-free route on the layout's ground truth [m]
+    (:func:`shortest_reference_path`); ``inf`` when none, NaN when not computed."""
 
     @property
     def outcome(self) -> str:
@@ -65,6 +68,34 @@ class EpisodeResult:
             return self.path_length / self.straight_distance
         return math.nan
 
+    @property
+    def spl(self) -> float:
+        """Success weighted by path length, ``S·l/max(p, l)`` (Anderson et al. 2018).
+
+        ``l`` is :attr:`shortest_path`, ``p`` the driven :attr:`path_length`; NaN when
+        ``l`` is not a finite positive length (not computed, or no route exists).
+        """
+        ell = self.shortest_path
+        if not (math.isfinite(ell) and ell > 0):
+            return math.nan
+        return ell / max(self.path_length, ell) if self.reached else 0.0
+
+
+SPL_CELL = 0.25
+"""Lattice cell of the SPL reference path [m]."""
+
+
+def shortest_reference_path(layout: Any, vehicle: Any) -> float:
+    """The SPL reference: the shortest route of the car's centre on the ground truth [m].
+
+    :func:`carnav_env.layout_routes.shortest_path` on the static obstacles (movers left
+    out; the target at t = 0), inflated by half the car's width: a lower bound on any
+    collision-free drive, so SPL ≤ 1. ``inf`` when the inflated map has no route.
+    """
+    from carnav_env.layout_routes import shortest_path
+
+    return shortest_path(layout, 0.5 * vehicle.width, cell=SPL_CELL).length
+
 
 def run_episode(
     env: gym.Env,
@@ -73,6 +104,7 @@ def run_episode(
     deterministic: bool = True,
     on_step: Callable[[Any, Any, dict[str, Any]], None] | None = None,
     clearance: Any = None,
+    spl: bool = True,
 ) -> EpisodeResult:
     """Run one episode of ``policy`` (SB3 ``predict`` interface) on ``env``.
 
@@ -85,6 +117,7 @@ def run_episode(
         clearance: ``(pose, layout, vehicle, walls) -> float`` used for the minimum
             clearance (default: a compiled :class:`carnav_env.metrics.StaticClearance`,
             which equals :func:`carnav_env.metrics.min_clearance`).
+        spl: Compute the SPL reference path (:func:`shortest_reference_path`).
     """
     if clearance is None:
         clearance = StaticClearance()
@@ -93,6 +126,7 @@ def run_episode(
     layout, vehicle = base.layout, base.config.vehicle
     walls = layout.walls
     start = info["pose"][:2].copy()
+    shortest = shortest_reference_path(layout, vehicle) if spl else math.nan
     state, episode_start = None, np.array([True])
     path, min_clear = 0.0, clearance(info["pose"], layout, vehicle, walls)
     prev = start
@@ -124,6 +158,7 @@ def run_episode(
         straight_distance=float(math.dist(start, layout.target)),
         steps=steps,
         decisions_per_second=steps / t_policy if t_policy > 0 else float("inf"),
+        shortest_path=shortest,
     )
 
 
@@ -165,6 +200,14 @@ class SuiteConfig:
     unchanged) leaves the section out; ``carnav evaluate`` runs 20 unless told."""
     dynamic_seed: int = 200_000
     """Seed of the first layout of each dynamic scenario (then +1 per layout)."""
+    trap_layouts: int = 0
+    """Seeded ``trap`` layouts (issue 14: U-pockets, off-axis wall gaps, disc curtains,
+    corridors with a turn), one group; 0 (the default here) leaves the section out;
+    ``carnav evaluate`` runs 100 unless told."""
+    trap_difficulties: tuple[float, ...] = (0.0, 0.5, 1.0)
+    """Difficulty levels the trap layouts cycle through."""
+    trap_seed: int = 300_000
+    """Seed of the first trap layout (then +1 per layout)."""
 
     def __post_init__(self) -> None:
         from carnav_env.scenarios import SCENARIOS
@@ -179,11 +222,22 @@ class SuiteConfig:
         check(not bad, o, "difficulties", self.difficulties, f"{bad[:1]} is not in [0, 1]")
         unique = len(set(self.difficulties)) == len(self.difficulties)
         check(unique, o, "difficulties", self.difficulties, "has duplicates")
-        for name in ("layouts_per_difficulty", "seed", "dynamic_layouts", "dynamic_seed"):
+        for name in (
+            "layouts_per_difficulty",
+            "seed",
+            "dynamic_layouts",
+            "dynamic_seed",
+            "trap_layouts",
+            "trap_seed",
+        ):
             integer(o, name, getattr(self, name), 0)
+        bad = [d for d in self.trap_difficulties if not (is_number(d) and 0 <= d <= 1)]
+        ok = bool(self.trap_difficulties) and not bad
+        why = f"{bad[:1]} is not in [0, 1]" if bad else "must not be empty"
+        check(ok, o, "trap_difficulties", self.trap_difficulties, why)
         random = self.layouts_per_difficulty > 0 and bool(self.difficulties)
         dynamic = self.dynamic_layouts > 0 and bool(self.dynamic_scenarios)
-        if not (self.paper_scenarios or random or dynamic):
+        if not (self.paper_scenarios or random or dynamic or self.trap_layouts):
             raise invalid(
                 o,
                 "paper_scenarios",
@@ -205,6 +259,11 @@ class SuiteConfig:
         for name in self.dynamic_scenarios:
             for k in range(self.dynamic_layouts):
                 out.append(EpisodeSpec(len(out), name, name, (), self.dynamic_seed + k))
+        levels = self.trap_difficulties
+        for k in range(self.trap_layouts):
+            d = float(levels[k % len(levels)])
+            opts = (("difficulty", d),)
+            out.append(EpisodeSpec(len(out), "trap", "trap", opts, self.trap_seed + k, d))
         return out
 
 
@@ -369,6 +428,7 @@ def make_record(
     rec.pop("seed")
     rec["seed"] = ep.seed
     rec["path_ratio"] = result.path_ratio
+    rec["spl"] = result.spl
     rec["path"] = path
     return rec
 
@@ -491,4 +551,6 @@ __all__ = [
     "run_chunk",
     "run_episode",
     "run_suite",
+    "SPL_CELL",
+    "shortest_reference_path",
 ]

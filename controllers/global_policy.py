@@ -92,6 +92,7 @@ ROUTE_FIELDS: tuple[str, ...] = (
     "reversing",  # 1 while the route is followed in reverse
     "stall_time",  # time the car has stood still with a route [s]
     "mode_hold",  # time left during which the driving direction is held [s]
+    "mean_speed",  # |speed| low-passed over stall_filter [m/s]
 )
 """Names of the route columns of the policy's state, after the local memory."""
 
@@ -131,11 +132,17 @@ class GlobalPolicyConfig:
     goal_moved: float = 1.0
     """Plan again when the goal has moved this far since the plan [m]."""
     stall_time: float = 1.0
-    """Standing still (|u1| below ``stall_speed``) this long with a route flips the driving
-    direction for ``hold_time`` [s]: a recovery that backs out of a dead end the route
-    only noticed late, or drives on where backing up is blocked."""
-    stall_speed: float = 0.05
-    """Speed below which the car counts as standing still [m/s]."""
+    """Standing still (the low-passed |u1| below ``stall_speed``) this long with a route
+    flips the driving direction for ``hold_time`` [s]: a recovery (like nav2's back-up
+    behaviour) that backs out of a dead end the route only noticed late, or of a creep
+    against an obstacle that the emergency brake stops every other step, or drives on where
+    backing up is blocked. While the flip holds, the attraction pulls to the look-ahead
+    point reflected through the car when that lies on the other side, so the car leaves
+    in the flipped direction, steering its front towards the route."""
+    stall_speed: float = 0.12
+    """Low-passed speed below which the car counts as standing still [m/s]."""
+    stall_filter: float = 0.5
+    """Time constant of the low-passed speed [s]."""
     hold_time: float = 1.5
     """How long a flipped driving direction is held [s]."""
     slow_distance: float = 2.0
@@ -183,6 +190,7 @@ class GlobalPolicyConfig:
         positive(o, max_deviation=self.max_deviation, goal_moved=self.goal_moved)
         positive(o, sight_clearance=self.sight_clearance, stall_time=self.stall_time)
         positive(o, stall_speed=self.stall_speed, hold_time=self.hold_time)
+        positive(o, stall_filter=self.stall_filter)
         positive(o, slow_distance=self.slow_distance, turn_radius=self.turn_radius)
         positive(o, min_speed=self.min_speed)
         check(
@@ -297,6 +305,7 @@ class GlobalPotentialFieldPolicy:
         mem[:, _R["last_map_x"]] = np.nan
         mem[:, _R["last_map_y"]] = np.nan
         mem[:, _R["route_status"]] = -1.0
+        mem[:, _R["mean_speed"]] = 1.0  # no stall before the car had time to start
         return mem
 
     # ----------------------------------------------------------------- one decision
@@ -397,7 +406,10 @@ class GlobalPotentialFieldPolicy:
                 mem[_R["reversing"]] = 1.0
             elif ahead > 0.0:
                 mem[_R["reversing"]] = 0.0
-        mem[_R["stall_time"]] = mem[_R["stall_time"]] + dt if abs(speed) < cfg.stall_speed else 0.0
+        k = min(dt / cfg.stall_filter, 1.0)
+        mem[_R["mean_speed"]] += k * (abs(speed) - mem[_R["mean_speed"]])
+        slow = mem[_R["mean_speed"]] < cfg.stall_speed
+        mem[_R["stall_time"]] = mem[_R["stall_time"]] + dt if slow else 0.0
         if mem[_R["stall_time"]] >= cfg.stall_time - 0.5 * dt:
             mem[_R["reversing"]] = 1.0 - mem[_R["reversing"]]
             mem[_R["mode_hold"]] = cfg.hold_time
@@ -521,10 +533,15 @@ class GlobalPotentialFieldPolicy:
             dx, dy = target[0] - pose[0], target[1] - pose[1]
             lookahead = (c * dx + s * dy, -s * dx + c * dy)
             self._choose_direction(mem, lookahead[0], float(state[STATE_INDEX["speed"]]))
-            local = self.local if mem[_R["reversing"]] else self.local_forward
+            reversing = bool(mem[_R["reversing"]])
+            local = self.local if reversing else self.local_forward
+            if mem[_R["mode_hold"]] > 0.0 and (lookahead[0] > 0.0) == reversing:
+                attract = (-lookahead[0], -lookahead[1])  # leave in the flipped direction
+            else:
+                attract = lookahead
             limit = self._regulated_speed(crop, points, lookahead)
             action, mem[:_L], diagnostics = local.decide(
-                crop, state, mem[:_L], obstacles, lookahead, limit, scan
+                crop, state, mem[:_L], obstacles, attract, limit, scan
             )
             diagnostics["speed_limit"] = limit
         rel = pts - pose[:2]

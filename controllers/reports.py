@@ -36,6 +36,8 @@ EPISODE_COLUMNS = (
     "path_length",
     "straight_distance",
     "path_ratio",
+    "shortest_path",
+    "spl",
     "min_clearance",
     "steps",
     "decisions_per_second",
@@ -88,7 +90,10 @@ def markdown_report(
         "",
         "Rates in % with 95 % Wilson intervals; times [s] (simulated) over successful",
         "episodes, mean with a t interval, median with a percentile bootstrap; path ratio =",
-        "path length / straight start–target distance (successful episodes); clearance [m] =",
+        "path length / straight start–target distance (successful episodes); SPL = success",
+        "weighted by path length (Anderson et al. 2018: S·l/max(p, l), l the shortest route of",
+        "the car's centre on the ground truth inflated by half its width; mean over episodes,",
+        "t interval); clearance [m] =",
         "each episode's smallest gap between the car's rectangle and any obstacle (mean over",
         "episodes, t interval; worst episode); decisions/s = policy `predict` calls per",
         "second of wall time (this machine, mean over episodes).",
@@ -96,9 +101,9 @@ def markdown_report(
     ]
     cols = (
         "| policy | group | n | success % | collision % | timeout % | mean time [s] "
-        "| median time [s] | path ratio | clearance [m] | worst clear. [m] | decisions/s |"
+        "| median time [s] | path ratio | SPL | clearance [m] | worst clear. [m] | decisions/s |"
     )
-    sep = "|" + "---|" * 12
+    sep = "|" + "---|" * 13
 
     def interval(r: dict[str, Any], value: str, bounds: str, digits: int) -> str:
         return format_interval(r[value], r[f"{bounds}_lo"], r[f"{bounds}_hi"], digits)
@@ -114,6 +119,7 @@ def markdown_report(
                 f"{interval(r, 'mean_time_to_goal', 'mean_time', 1)} | "
                 f"{interval(r, 'median_time_to_goal', 'median_time', 1)} | "
                 f"{interval(r, 'path_ratio', 'path_ratio', 3)} | "
+                f"{interval(r, 'spl', 'spl', 3)} | "
                 f"{interval(r, 'min_clearance_mean', 'min_clearance', 2)} | "
                 f"{r['min_clearance_worst']:.2f} | "
                 f"{interval(r, 'decisions_per_s', 'decisions_per_s', 0)} |"
@@ -122,7 +128,7 @@ def markdown_report(
 
     lines += ["## Random suite (all difficulty levels)", ""]
     lines += table(lambda g: g == "random") + [""]
-    lines += ["## Whole suite (paper scenarios + random)", ""]
+    lines += ["## Whole suite (every group)", ""]
     lines += table(lambda g: g == "all") + [""]
     lines += ["## Success by difficulty", ""]
     levels = [g for g in group_keys(records) if g.startswith("random d=")]
@@ -144,15 +150,22 @@ def markdown_report(
         lines.append("counts as a collision.")
         lines.append("")
         lines += table(lambda g: g in dynamic) + [""]
-    paper = [r for r in records if r["group"] != "random" and r["group"] not in dynamic]
+    if any(r["group"] == "trap" for r in records):
+        lines += ["## Trap layouts (U-pockets, off-axis wall gaps, disc curtains, corridors)", ""]
+        lines += table(lambda g: g == "trap") + [""]
+    fixed = dynamic | {"random", "trap"}
+    paper = [r for r in records if r["group"] not in fixed]
     if paper:
         lines += ["## Paper scenarios (one episode each)", ""]
-        lines.append("| policy | scenario | outcome | time [s] | path ratio | clearance [m] |")
-        lines.append("|---|---|---|---|---|---|")
+        lines.append(
+            "| policy | scenario | outcome | time [s] | path ratio | SPL | clearance [m] |"
+        )
+        lines.append("|---|---|---|---|---|---|---|")
         for r in paper:
             lines.append(
                 f"| {r['policy']} | {r['scenario']} | {r['outcome']} | {r['time']:.1f} | "
-                f"{r['path_ratio']:.3f} | {r['min_clearance']:.2f} |"
+                f"{r['path_ratio']:.3f} | {r.get('spl', math.nan):.3f} | "
+                f"{r['min_clearance']:.2f} |"
             )
         lines.append("")
     return "\n".join(lines)

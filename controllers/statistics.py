@@ -134,6 +134,9 @@ METRICS = (
     "path_ratio",
     "path_ratio_lo",
     "path_ratio_hi",
+    "spl",
+    "spl_lo",
+    "spl_hi",
     "min_clearance_mean",
     "min_clearance_lo",
     "min_clearance_hi",
@@ -149,13 +152,22 @@ def _get(episode: Any, key: str) -> Any:
     return episode[key] if isinstance(episode, Mapping) else getattr(episode, key)
 
 
+def _spl(episode: Any) -> float:
+    # Records written before SPL existed have no such field.
+    try:
+        return float(_get(episode, "spl"))
+    except (KeyError, AttributeError):
+        return math.nan
+
+
 def summarise(episodes: Sequence[Any], boot_seed: int = 0) -> dict[str, float]:
     """Every metric of :data:`METRICS` over a set of episodes, with 95 % intervals.
 
     Rates use Wilson intervals over all episodes; times to goal and path ratios use the
-    successful episodes only; clearance and decision rate use all episodes with a finite
-    value (the worst clearance is ``inf`` when no episode came near an obstacle). The
-    median's bootstrap uses ``default_rng(boot_seed)``.
+    successful episodes only; SPL (success weighted by path length, Anderson et al. 2018)
+    averages every episode with a finite reference path, failures counting 0; clearance and
+    decision rate use all episodes with a finite value (the worst clearance is ``inf`` when
+    no episode came near an obstacle). The median's bootstrap uses ``default_rng(boot_seed)``.
 
     Args:
         episodes: :class:`~controllers.evaluation.EpisodeResult` objects or suite records
@@ -178,6 +190,8 @@ def summarise(episodes: Sequence[Any], boot_seed: int = 0) -> dict[str, float]:
     out["median_time_to_goal"], out["median_time_lo"], out["median_time_hi"] = med
     ratios = [r for r in (_get(e, "path_ratio") for e in ok) if math.isfinite(r)]
     out["path_ratio"], out["path_ratio_lo"], out["path_ratio_hi"] = t_interval(ratios)
+    spls = [x for x in (_spl(e) for e in episodes) if math.isfinite(x)]
+    out["spl"], out["spl_lo"], out["spl_hi"] = t_interval(spls)
     clearances = [_get(e, "min_clearance") for e in episodes]
     m, lo, hi = t_interval([c for c in clearances if math.isfinite(c)])
     out["min_clearance_mean"], out["min_clearance_lo"], out["min_clearance_hi"] = m, lo, hi

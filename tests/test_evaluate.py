@@ -374,10 +374,12 @@ def test_outputs_markdown_csv_and_plots(tmp_path):
 def test_cli_evaluate_end_to_end(tmp_path, capsys):
     args = ["evaluate", "--policy", "random", "--paper-scenarios", "experiment-box"]
     args += ["--difficulties", "0", "--layouts-per-difficulty", "1", "--dynamic-layouts", "0"]
+    args += ["--trap-layouts", "1"]
     assert main([*args, "--no-plots", "--no-progress", "--out", str(tmp_path)]) == 0
     assert "random" in capsys.readouterr().out
     md = (tmp_path / "evaluation.md").read_text()
     assert "| random | random | 1 |" in md and "| random | experiment-box | " in md
+    assert "## Trap layouts" in md and "| random | trap | 1 |" in md and "| SPL |" in md
     with (tmp_path / "evaluation.csv").open() as fh:
         assert next(csv.reader(fh))[:4] == ["policy", "group", "n", "success_rate"]
 
