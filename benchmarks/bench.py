@@ -21,6 +21,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "benchmarks.speed.startup",
     "benchmarks.speed.throughput",
     "benchmarks.speed.policy_bench",
+    "benchmarks.speed.global_policy_bench",
     "benchmarks.speed.training",
     "benchmarks.speed.evaluation",
     "benchmarks.speed.recorder_bench",

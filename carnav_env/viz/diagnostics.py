@@ -5,13 +5,20 @@ observation it decided on. :class:`DiagnosticsColumns` keeps them until the reco
 sends its pending steps, then draws the forces (ALGORITHMS §4.2-4.3) as arrows in the
 estimated body frame (``world/estimate/forces``, ``local/forces``) and plots their
 magnitudes (``plots/forces``) and the command (``plots/command``).
+
+A global planner's diagnostics (``potential-field-global``, ALGORITHMS §6.1) may add
+``route`` (``(k, 2)`` body-frame vertices, empty without a route), ``lookahead`` (a
+body-frame point or ``None``) and ``replanned`` (the reason, or ``None``): the route is
+drawn as a line strip (``world/estimate/route``, ``local/route``), the look-ahead point as
+a point (``.../lookahead``) and each replan as a line of ``log/replans`` (its reason and
+``route_status``).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import rerun as rr
@@ -19,7 +26,14 @@ from numpy.typing import NDArray
 
 from carnav_env.viz.columns import time_index
 
-__all__ = ["FORCE_NAMES", "FORCE_POINTS", "DiagnosticsColumns", "parse_diagnostics"]
+__all__ = [
+    "FORCE_NAMES",
+    "FORCE_POINTS",
+    "DiagnosticsColumns",
+    "RouteDiagnostics",
+    "parse_diagnostics",
+    "parse_route",
+]
 
 FORCE_NAMES: tuple[str, ...] = ("attractive", "repulsive_front", "repulsive_rear", "total")
 """Order of the arrows in ``world/estimate/forces`` and of the ``plots/forces`` series."""
@@ -70,6 +84,47 @@ def parse_diagnostics(diag: Mapping[str, Any]) -> NDArray[np.float64]:
     return out
 
 
+class RouteDiagnostics(NamedTuple):
+    """The route entries of one step's diagnostics."""
+
+    route: NDArray[np.float64]
+    """``(k, 2)`` body-frame vertices [m] (empty: no route)."""
+    lookahead: NDArray[np.float64] | None
+    """Body-frame look-ahead point [m], or ``None``."""
+    replan: str | None
+    """``replan: <reason> -> <route_status>`` when the step replanned, else ``None``."""
+
+
+def parse_route(diag: Mapping[str, Any]) -> RouteDiagnostics | None:
+    """The route entries of a diagnostics dict, or ``None`` when it has no ``route``.
+
+    Raises:
+        ValueError: for a route that is not finite ``(k, 2)`` or a look-ahead point that
+            is not a finite (x, y) pair.
+    """
+    if "route" not in diag:
+        return None
+    try:
+        route = np.asarray(diag["route"], dtype=np.float64).reshape(-1, 2)
+    except (TypeError, ValueError):
+        route = np.full((1, 2), np.nan)
+    if not np.isfinite(route).all():
+        raise ValueError(f"diagnostics route must be finite (k, 2) vertices, got {diag['route']!r}")
+    look = diag.get("lookahead")
+    if look is not None:
+        try:
+            look = np.asarray(look, dtype=np.float64).reshape(2)
+        except (TypeError, ValueError):
+            look = np.full(2, np.nan)
+        if not np.isfinite(look).all():
+            raise ValueError(
+                f"diagnostics lookahead must be a finite (x, y) or None, got {diag['lookahead']!r}"
+            )
+    why = diag.get("replanned")
+    text = None if why is None else f"replan: {why} -> {diag.get('route_status', '?')}"
+    return RouteDiagnostics(route, look, text)
+
+
 class DiagnosticsColumns:
     """Diagnostics of pending steps, sent as columns after the steps they describe.
 
@@ -86,6 +141,7 @@ class DiagnosticsColumns:
         self.force_scale = force_scale
         self.max_arrow_length = max_arrow_length
         self._rows: list[tuple[int, float, NDArray[np.float64] | None]] = []
+        self._routes: list[tuple[int, float, RouteDiagnostics]] = []
         self._shown = False  # arrows were drawn in this episode
 
     def begin_episode(self) -> None:
@@ -107,15 +163,57 @@ class DiagnosticsColumns:
             if self._shown:
                 self._rows.append((g_step, g_time, None))
             return
-        self._rows.append((g_step, g_time, parse_diagnostics(diagnostics)))
+        row = parse_diagnostics(diagnostics)
+        route = parse_route(diagnostics)
+        self._rows.append((g_step, g_time, row))
+        if route is not None:
+            self._routes.append((g_step, g_time, route))
         self._shown = True
 
     def clear(self) -> None:
         """Drop every pending row (after :meth:`send`)."""
         self._rows = []
+        self._routes = []
+
+    def _send_routes(self) -> None:
+        """The route strips, look-ahead points and replan lines of the pending rows."""
+        rows = self._routes
+        if not rows:
+            return
+        rec = self.stream
+        steps = np.array([r[0] for r in rows], dtype=np.int64)
+        times = np.array([r[1] for r in rows])
+        idx = time_index(steps, times)
+        strips = [r[2].route.astype(np.float32) for r in rows if len(r[2].route) > 1]
+        has_strip = np.array([int(len(r[2].route) > 1) for r in rows])
+        if strips:
+            cols = rr.LineStrips2D.columns(strips=strips).partition(has_strip)
+        else:  # no route at any of these steps: clear the strip
+            cols = rr.LineStrips2D.columns(strips=[np.zeros((0, 2))]).partition(
+                np.zeros(len(rows), dtype=np.int64)
+            )
+        for entity in ("world/estimate/route", "local/route"):
+            rec.send_columns(entity, indexes=idx, columns=cols)
+        looks = [r[2].lookahead for r in rows if r[2].lookahead is not None]
+        has_look = np.array([int(r[2].lookahead is not None) for r in rows])
+        pts = np.array(looks, dtype=np.float32).reshape(-1, 2)
+        cols = rr.Points2D.columns(positions=pts).partition(has_look)
+        for entity in ("world/estimate/lookahead", "local/lookahead"):
+            rec.send_columns(entity, indexes=idx, columns=cols)
+        replans = [(r[0], r[1], r[2].replan) for r in rows if r[2].replan is not None]
+        if replans:
+            rec.send_columns(
+                "log/replans",
+                indexes=time_index(
+                    np.array([r[0] for r in replans], dtype=np.int64),
+                    np.array([r[1] for r in replans]),
+                ),
+                columns=rr.TextLog.columns(text=[r[2] for r in replans]),
+            )
 
     def send(self) -> None:
         """Hand the pending rows to the stream: arrows, force magnitudes and commands."""
+        self._send_routes()
         rows = self._rows
         if not rows:
             return

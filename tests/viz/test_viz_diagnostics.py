@@ -62,3 +62,55 @@ def test_malformed_diagnostics_are_rejected(tmp_path, bad, match):
             rec.log_diagnostics(diag(**bad))
         with pytest.raises(ValueError, match="must be a dict"):
             rec.log_diagnostics([1, 2])  # type: ignore[arg-type]
+
+
+def test_route_lookahead_and_replans_are_recorded(tmp_path):
+    path = tmp_path / "route.rrd"
+    route = [(0.0, 0.0), (3.0, 1.0), (6.0, 1.0)]
+    with open_recorder(path) as rec:
+        rec.begin_episode(LAYOUT, CFG, SPEC)
+        rec.log_step(0, 0.0, (0, 0, 0), estimated_pose=(1.0, 1.0, 0.0))
+        rec.log_diagnostics(
+            diag(route=route, lookahead=(3.0, 1.0), replanned="first", route_status="ok")
+        )
+        rec.log_step(1, 0.05, (0, 0, 0), estimated_pose=(1.0, 1.0, 0.0))
+        rec.log_diagnostics(diag(route=route, lookahead=(3.2, 1.0), replanned=None))
+        rec.log_step(2, 0.1, (0, 0, 0), estimated_pose=(1.0, 1.0, 0.0))
+        rec.log_diagnostics(
+            diag(route=np.zeros((0, 2)), lookahead=None, replanned="blocked",
+                 route_status="no-route")
+        )  # fmt: skip
+    r = Recording(path)
+    steps, _, strips = r.column("/world/estimate/route", "LineStrips2D:strips")
+    assert steps == [0, 1, 2]
+    assert np.allclose(strips[0][0], route) and np.allclose(strips[1][0], route)
+    assert strips[2] == []  # no route: the strip is cleared
+    assert r.column("/local/route", "LineStrips2D:strips")[2] == strips
+    steps, _, looks = r.column("/world/estimate/lookahead", "Points2D:positions")
+    assert steps == [0, 1, 2]
+    assert np.allclose(looks[0], [(3.0, 1.0)]) and looks[2] == []
+    steps, _, texts = r.column("/log/replans", "TextLog:text")
+    assert steps == [0, 2]
+    assert texts == [["replan: first -> ok"], ["replan: blocked -> no-route"]]
+    # Diagnostics without a route draw none.
+    with open_recorder(tmp_path / "plain.rrd") as rec:
+        rec.begin_episode(LAYOUT, CFG, SPEC)
+        rec.log_step(0, 0.0, (0, 0, 0), estimated_pose=(1.0, 1.0, 0.0))
+        rec.log_diagnostics(diag())
+    assert "/world/estimate/route" not in Recording(tmp_path / "plain.rrd").entities()
+
+
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        ({"route": [(0.0, math.nan)]}, "route must be finite"),
+        ({"route": "abc"}, "route must be finite"),
+        ({"route": [(0, 0), (1, 1)], "lookahead": (1.0,)}, "lookahead must be"),
+    ],
+)
+def test_malformed_route_diagnostics_are_rejected(tmp_path, bad, match):
+    with open_recorder(tmp_path / "bad.rrd") as rec:
+        rec.begin_episode(LAYOUT, CFG)
+        rec.log_step(0, 0.0, (0, 0, 0))
+        with pytest.raises(ValueError, match=match):
+            rec.log_diagnostics(diag(**bad))
