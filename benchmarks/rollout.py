@@ -77,8 +77,12 @@ def make_env(
     scenario: str,
     config: str | None = None,
     scenario_options: dict[str, Any] | None = None,
+    policy: str | None = None,
 ) -> Any:
     """The env of a rollout from its command-line settings.
+
+    With ``policy``, the observation keys that policy reads are switched on
+    (:func:`controllers.registry.policy_env_config`).
 
     Raises:
         UsageError: for an unknown env id or a missing config file.
@@ -95,6 +99,11 @@ def make_env(
     kwargs: dict[str, Any] = {"scenario": scenario}
     if config:
         kwargs["config"] = load_toml(CarNavConfig, existing_file(config, "--config"))
+    if policy is not None:
+        from controllers.registry import policy_env_config, registered_env_config
+
+        base = kwargs.get("config") or registered_env_config(env_id)
+        kwargs["config"] = policy_env_config(policy, base)
     if scenario_options:
         kwargs["scenario_options"] = scenario_options
     return gym.make(env_id, **kwargs)
@@ -106,7 +115,6 @@ def run(args: argparse.Namespace) -> int:
 
     from controllers import make_policy
     from controllers.evaluation import EpisodeResult, run_episode
-    from controllers.registry import prepare_env
     from controllers.statistics import summarise
 
     opts: RolloutOptions = options_from_args(RolloutOptions, args)
@@ -115,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         if path:
             writable_path(path, flag)
     with user_input():
-        env = prepare_env(opts.policy, make_env(opts.env_id, opts.scenario, opts.config, options))
+        env = make_env(opts.env_id, opts.scenario, opts.config, options, opts.policy)
         policy = make_policy(opts.policy, env.unwrapped.config)
     if opts.record:
         from carnav_env.viz import RecordEpisode, open_recorder

@@ -32,7 +32,13 @@ import carnav_env  # noqa: F401  (registers the env ids)
 from carnav_env.config import CarNavConfig
 from carnav_env.metrics import StaticClearance
 from carnav_env.validate import check, integer, invalid, is_number
-from controllers.registry import make_policy, policy_kind, policy_names, prepare_env
+from controllers.registry import (
+    make_policy,
+    policy_env_config,
+    policy_kind,
+    policy_names,
+    registered_env_config,
+)
 from controllers.rl_config import sidecar_path
 
 
@@ -370,9 +376,9 @@ def run_chunk(
                 kw: dict[str, Any] = {"scenario": ep.scenario}
                 if ep.options:
                     kw["scenario_options"] = dict(ep.options)
-                if env_config is not None:
-                    kw["config"] = env_config
-                envs[key] = prepare_env(policy.name, gym.make(policy.env_id, **kw))
+                base = registered_env_config(policy.env_id) if env_config is None else env_config
+                kw["config"] = policy_env_config(policy.name, base)
+                envs[key] = gym.make(policy.env_id, **kw)
             env = envs[key]
             cfg = env.unwrapped.config
             if policy.name == "random":

@@ -9,7 +9,10 @@ the same observation. Moving tracks are left out of the route (the local layer's
 terms handle them). When the look-ahead point lies behind the car, the local layer's
 forward/backward decision (Eqn 17) reverses towards it.
 
-**Observation.** Besides ``grid``, ``state`` and ``obstacles`` the policy reads:
+**Observation.** Besides ``grid``, ``state``, ``scan`` and ``obstacles`` the policy reads
+the two keys of the env's map option (``CarNavConfig(map=MapObservationConfig())``, set by
+:func:`controllers.registry.policy_env_config`; the hardware adapter builds the same
+observation), and raises an error naming that option when they are missing:
 
 * ``map``: uint8 ``(1, M, M)``, a world-aligned window of the global grid's bytes
   ``round(255·P)`` (``seen`` normalisation, 0 where never seen), row = +y (north),
@@ -588,7 +591,9 @@ class GlobalPotentialFieldPolicy:
         missing = [k for k in ("grid", "state", "map", "map_pose") if k not in observation]
         if missing:
             raise ValueError(
-                f"observation lacks {missing} (potential-field-global needs the map window); "
+                f"observation lacks {missing}: potential-field-global reads the map window; "
+                "build the env with CarNavConfig(map=MapObservationConfig()) "
+                "(controllers.registry.policy_env_config does); "
                 f"keys: {sorted(observation)}"
             )
         grids = np.asarray(observation["grid"])

@@ -15,12 +15,13 @@ stable-baselines3).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
-from carnav_env.config import CarNavConfig
+from carnav_env.config import CarNavConfig, MapObservationConfig
 from controllers.base import Policy, RandomPolicy
 
 PolicyFactory = Callable[..., Policy]
@@ -94,25 +95,29 @@ def policy_names() -> tuple[str, ...]:
     return tuple(sorted(_REGISTRY))
 
 
-OBSERVATION_NEEDS: dict[str, tuple[str, ...]] = {
-    "potential-field-global": ("map", "map_pose"),
-}
-"""Observation keys beyond the env's default ones that a registered policy reads."""
+def registered_env_config(env_id: str) -> CarNavConfig:
+    """The ``CarNavConfig`` an env id is registered with (``CarNavConfig()`` if none)."""
+    import gymnasium as gym
+
+    config = gym.spec(env_id).kwargs.get("config")
+    return CarNavConfig() if config is None else config
 
 
-def prepare_env(name: str, env: Any) -> Any:
-    """``env`` wrapped so that its observations carry the keys policy ``name`` reads.
+def policy_env_config(name: str, env_config: CarNavConfig | None = None) -> CarNavConfig:
+    """``env_config`` with the observation keys that policy ``name`` reads switched on.
 
-    For ``potential-field-global``: the ``map`` window and ``map_pose`` built from the env's
-    own perception (:class:`controllers.map_adapter.MapWindow`) unless the env already
-    gives them. Every other policy gets ``env`` unchanged.
+    ``potential-field-global`` reads the map window: ``map = MapObservationConfig()``
+    unless ``env_config.map`` is already set. Every other policy gets ``env_config``
+    unchanged (``CarNavConfig()`` if omitted).
     """
-    needs = OBSERVATION_NEEDS.get(name, ())
-    if not needs or all(k in env.observation_space.spaces for k in needs):
-        return env
-    from controllers.map_adapter import MapWindow
+    env_config = CarNavConfig() if env_config is None else env_config
+    if name in MAP_POLICIES and env_config.map is None:
+        return dataclasses.replace(env_config, map=MapObservationConfig())
+    return env_config
 
-    return MapWindow(env)
+
+MAP_POLICIES: frozenset[str] = frozenset({"potential-field-global"})
+"""Registered policies that read the observation's ``map`` and ``map_pose``."""
 
 
 def policy_kind(name: str) -> Literal["registered", "model"]:
@@ -173,9 +178,10 @@ __all__ = [
     "lazy_factory",
     "make_policy",
     "policy_kind",
-    "OBSERVATION_NEEDS",
+    "MAP_POLICIES",
+    "policy_env_config",
     "policy_names",
-    "prepare_env",
+    "registered_env_config",
     "potential_field_factory",
     "random_factory",
     "register_policy",

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 import carnav_env  # noqa: F401
-from carnav_env.config import CarNavConfig
+from carnav_env.config import CarNavConfig, MapObservationConfig
 from carnav_env.metrics import StaticClearance
 from carnav_env.observation import OBSTACLE_FIELDS, OBSTACLE_SLOTS, STATE_FIELDS, STATE_INDEX
 from carnav_env.scenarios import Layout, box_polygon
 from controllers import make_policy
 from controllers.global_policy import GlobalPolicyConfig, GlobalPotentialFieldPolicy
-from controllers.map_adapter import MapWindow, map_window
 from controllers.planning import RoutePlanner, RoutePlannerConfig
+from controllers.registry import policy_env_config
 
 CFG = CarNavConfig()
 M, CELL = 128, CFG.grid.cell
@@ -242,8 +242,20 @@ def test_predict_batches_validates_and_is_registered():
     single_b, _ = policy.predict(b)
     assert np.array_equal(actions, np.stack([single_a, single_b]))
     assert state.shape == (2, policy.width)
-    with pytest.raises(ValueError, match="map"):
+    with pytest.raises(
+        ValueError, match=r"lacks \['map'\].*CarNavConfig\(map=MapObservationConfig"
+    ):
         policy.predict({k: v for k, v in a.items() if k != "map"})
+    # The env without the map option: the same clear error, naming the config.
+    env = gym.make("CarNav-v0", scenario="paper")
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"MapObservationConfig\(\)"):
+        policy.predict(obs)
+    env.close()
+    assert policy_env_config("potential-field-global").map == MapObservationConfig()
+    assert policy_env_config("potential-field").map is None
+    custom = CarNavConfig(map=MapObservationConfig(size=64))
+    assert policy_env_config("potential-field-global", custom) is custom
     with pytest.raises(ValueError, match="map_pose"):
         policy.predict({**a, "map_pose": np.array([np.nan, 0, 0], np.float32)})
     with pytest.raises(ValueError, match="GlobalPolicyConfig.lookahead"):
@@ -262,13 +274,12 @@ class FixedScenario:
 
 
 def drive(scenario, seed=0, steps=1200, scenario_options=None):
-    env = MapWindow(
-        gym.make(
-            "CarNav-v0",
-            scenario=scenario,
-            scenario_options=scenario_options,
-            max_episode_steps=steps,
-        )
+    env = gym.make(
+        "CarNav-v0",
+        scenario=scenario,
+        scenario_options=scenario_options,
+        max_episode_steps=steps,
+        config=policy_env_config("potential-field-global"),
     )
     policy = make_policy("potential-field-global", env.unwrapped.config)
     obs, info = env.reset(seed=seed)
@@ -340,29 +351,3 @@ def test_episodes_are_deterministic():
     a = drive("trap", 9, steps=120)
     b = drive("trap", 9, steps=120)
     assert np.array_equal(a[2], b[2]) and np.array_equal(a[0]["pose"], b[0]["pose"])
-
-
-def test_the_adapter_window_follows_the_contract():
-    env = MapWindow(gym.make("CarNav-v0", scenario="paper"))
-    obs, info = env.reset(seed=0)
-    for _ in range(30):
-        obs, _, _, _, info = env.step(np.array([0.5, 0.2], np.float32))
-    assert obs["map"].shape == (1, M, M) and obs["map"].dtype == np.uint8
-    grid = env.unwrapped.perception.grid
-    spec = grid.spec
-    x, y, th = info["estimated_pose"]
-    px, py, pth = obs["map_pose"]
-    corner = (x - px, y - py)
-    ix0 = round((corner[0] - spec.x_min) / spec.cell)
-    iy0 = round((corner[1] - spec.y_min) / spec.cell)
-    assert corner[0] == pytest.approx(spec.x_min + ix0 * spec.cell, abs=1e-4)  # on the lattice
-    assert 0.5 * M * CELL <= px < 0.5 * M * CELL + CELL and pth == pytest.approx(th)
-    p8 = np.rint(255 * grid.probability("seen").astype(np.float64)).astype(np.uint8)
-    r0, c0 = max(iy0, 0), max(ix0, 0)
-    sub = p8[r0 : iy0 + M, c0 : ix0 + M]
-    assert np.array_equal(
-        obs["map"][0, r0 - iy0 : r0 - iy0 + sub.shape[0], c0 - ix0 : c0 - ix0 + sub.shape[1]], sub
-    )
-    assert obs["map"].max() > 0  # the discs are mapped
-    window, pose = map_window(grid, info["estimated_pose"])
-    assert np.array_equal(window, obs["map"]) and np.array_equal(pose, obs["map_pose"])

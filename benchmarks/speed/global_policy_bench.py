@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 import carnav_env  # noqa: F401  (registers the env ids)
-from controllers.registry import make_policy, prepare_env
+from controllers.registry import make_policy, policy_env_config
 
 POLICY = "potential-field-global"
 
@@ -23,7 +23,8 @@ def timed_episodes(
     scenario: str, seeds: range, options: dict | None = None, max_steps: int = 1200
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(times [ms], replanned)`` of every decision of the episodes."""
-    env = prepare_env(POLICY, gym.make("CarNav-v0", scenario=scenario, scenario_options=options))
+    config = policy_env_config(POLICY)
+    env = gym.make("CarNav-v0", scenario=scenario, scenario_options=options, config=config)
     policy = make_policy(POLICY, env.unwrapped.config)
     times: list[float] = []
     replans: list[bool] = []
