@@ -21,7 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
-from carnav_env.config import CarNavConfig, MapObservationConfig
+from carnav_env.config import CarNavConfig, MapObservationConfig, from_dict
 from controllers.base import Policy, RandomPolicy
 
 PolicyFactory = Callable[..., Policy]
@@ -100,6 +100,8 @@ def registered_env_config(env_id: str) -> CarNavConfig:
     import gymnasium as gym
 
     config = gym.spec(env_id).kwargs.get("config")
+    if isinstance(config, dict):  # e.g. CarNav-fast-v0's FAST_CONFIG
+        return from_dict(CarNavConfig, config)
     return CarNavConfig() if config is None else config
 
 

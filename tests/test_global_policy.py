@@ -15,7 +15,7 @@ from carnav_env.scenarios import Layout, box_polygon
 from controllers import make_policy
 from controllers.global_policy import GlobalPolicyConfig, GlobalPotentialFieldPolicy
 from controllers.planning import RoutePlanner, RoutePlannerConfig
-from controllers.registry import policy_env_config
+from controllers.registry import policy_env_config, registered_env_config
 
 CFG = CarNavConfig()
 M, CELL = 128, CFG.grid.cell
@@ -351,3 +351,11 @@ def test_episodes_are_deterministic():
     a = drive("trap", 9, steps=120)
     b = drive("trap", 9, steps=120)
     assert np.array_equal(a[2], b[2]) and np.array_equal(a[0]["pose"], b[0]["pose"])
+
+
+def test_registered_env_configs_get_the_map_option():
+    from carnav_env import FAST_CONFIG
+
+    fast = policy_env_config("potential-field-global", registered_env_config("CarNav-fast-v0"))
+    assert fast.decision_hz == FAST_CONFIG["decision_hz"] and fast.map == MapObservationConfig()
+    assert registered_env_config("CarNav-v0") == CarNavConfig()
