@@ -63,7 +63,7 @@ from carnav_env.observation import (
     STATE_FIELDS,
     STATE_INDEX,
 )
-from carnav_env.validate import check, is_number, positive
+from carnav_env.validate import check, in_range, is_number, positive
 from controllers.base import Observation, batch_size, episode_starts
 from controllers.local_planner import brake
 from controllers.planning import (
@@ -172,6 +172,12 @@ class GlobalPolicyConfig:
     than this (body x below it) [m]; forwards again once it lies ahead (body x > 0). In
     between, the last direction is kept. Forwards, the local layer never reverses (its
     repulsion brakes instead of backing the car into space its laser has not seen)."""
+    max_bearing: float = 1.0
+    """The attraction pulls to the look-ahead point turned, about the car, to within this
+    angle of the driving direction (body +x forwards, −x in reverse) [rad]: Bemporad's
+    law drives at the projection of the desired velocity on the body axis, so a point
+    abeam would turn the wheels with the car standing; turned, the car turns while it
+    drives (and a stall's flip makes a three-point turn)."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -196,6 +202,7 @@ class GlobalPolicyConfig:
         positive(o, stall_filter=self.stall_filter)
         positive(o, slow_distance=self.slow_distance, turn_radius=self.turn_radius)
         positive(o, min_speed=self.min_speed)
+        in_range(o, "max_bearing", self.max_bearing, 0.0, math.pi)
         check(
             0 <= self.stop_distance < self.slow_distance,
             o,
@@ -232,6 +239,19 @@ def _project(
     )
     k = int(np.argmin(d))
     return float(arc[k]), float(d[k])
+
+
+def _within_bearing(
+    point: tuple[float, float], max_bearing: float, reverse: bool
+) -> tuple[float, float]:
+    """The body-frame point turned about the car to within ``max_bearing`` of +x (−x)."""
+    r = math.hypot(point[0], point[1])
+    axis = math.pi if reverse else 0.0
+    b = math.remainder(math.atan2(point[1], point[0]) - axis, 2.0 * math.pi)
+    if abs(b) <= max_bearing:
+        return point
+    b = math.copysign(max_bearing, b) + axis
+    return (r * math.cos(b), r * math.sin(b))
 
 
 def _point_at(points: NDArray[np.float64], s: float) -> tuple[float, float]:
@@ -538,10 +558,10 @@ class GlobalPotentialFieldPolicy:
             self._choose_direction(mem, lookahead[0], float(state[STATE_INDEX["speed"]]))
             reversing = bool(mem[_R["reversing"]])
             local = self.local if reversing else self.local_forward
+            attract = lookahead
             if mem[_R["mode_hold"]] > 0.0 and (lookahead[0] > 0.0) == reversing:
                 attract = (-lookahead[0], -lookahead[1])  # leave in the flipped direction
-            else:
-                attract = lookahead
+            attract = _within_bearing(attract, cfg.max_bearing, reversing)
             limit = self._regulated_speed(crop, points, lookahead)
             action, mem[:_L], diagnostics = local.decide(
                 crop, state, mem[:_L], obstacles, attract, limit, scan

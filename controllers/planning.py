@@ -16,9 +16,10 @@ One plan (:meth:`RoutePlanner.plan`):
    Dijkstra's navigation function) from the car's cell to the goal's cell (or, for a goal
    beyond the window, to the border cells, each with its straight-line distance to the
    goal; for a goal inside the inflation, to the passable cells next to it), pulled taut
-   by line of sight on the impassable cells. A car inside the inflation (close to an
-   obstacle) starts from the passable cells within ``escape_radius``, each weighted by
-   ``escape_weight`` times its distance.
+   by line of sight through the cells ``taut_margin`` beyond the impassable zone (nearer
+   to obstacles the cell chain stays, which the soft cost keeps off them). A car inside
+   the inflation (close to an obstacle) starts from the passable cells within
+   ``escape_radius``, each weighted by ``escape_weight`` times its distance.
 
 The result is a :class:`Route`: a polyline from the car to the goal (or to the window's
 border), or no route with the reason (target enclosed by the known map, target inside
@@ -65,7 +66,11 @@ class RoutePlannerConfig:
     """From inside the impassable zone, look this far for a passable cell [m]."""
     escape_weight: float = 3.0
     """Cost per metre of the escape leg relative to free space."""
-    max_vertices: int = 48
+    taut_margin: float = 0.5
+    """The route is pulled taut (line of sight) only through cells this far beyond the
+    impassable radius [m]; nearer to obstacles it keeps the search's cell chain, which the
+    soft cost holds away from them (a taut route would graze the impassable zone)."""
+    max_vertices: int = 128
     """Longest route kept [vertices]; a longer one is cut (replanning extends it)."""
     rear_radius: float = 6.0
     """Cells behind the car (beyond ``rear_offset``) and within this distance of it cost
@@ -80,7 +85,7 @@ class RoutePlannerConfig:
         o = type(self).__name__
         non_negative(o, lethal_margin=self.lethal_margin, soft_weight=self.soft_weight)
         non_negative(o, rear_radius=self.rear_radius, rear_offset=self.rear_offset)
-        non_negative(o, rear_penalty=self.rear_penalty)
+        non_negative(o, rear_penalty=self.rear_penalty, taut_margin=self.taut_margin)
         positive(o, soft_radius=self.soft_radius, escape_radius=self.escape_radius)
         positive(o, escape_weight=self.escape_weight)
         integer(o, "max_vertices", self.max_vertices, 2)
@@ -178,8 +183,9 @@ class RoutePlanner:
         inside = lat.contains(gr, gc)
         if inside and occ[gr, gc]:
             return Route(np.zeros((0, 2)), GOAL_BLOCKED, False, math.inf)
+        distance = pf.obstacle_distance(occ, self.cell)
         cost = pf.step_costs(
-            pf.obstacle_distance(occ, self.cell),
+            distance,
             self.lethal_radius,
             self.soft_radius,
             cfg.soft_weight,
@@ -201,7 +207,10 @@ class RoutePlanner:
         found = pf.astar(cost, lat, starts, terminals, goal)
         if len(found.cells) == 0:
             return Route(np.zeros((0, 2)), NO_ROUTE, False, math.inf)
-        pts = lat.centres(pf.shortcut(~passable, found.cells))
+        # Pulled taut only where the straight links keep taut_margin beyond the impassable
+        # zone: elsewhere the chain (which the soft cost kept off obstacles) stays as it is.
+        taut_blocked = distance <= self.lethal_radius + cfg.taut_margin
+        pts = lat.centres(pf.shortcut(taut_blocked | ~passable, found.cells))
         if escaping:
             pts = np.vstack([start, pts])
         else:
