@@ -140,8 +140,8 @@ class GlobalPolicyConfig:
     behaviour) that backs out of a dead end the route only noticed late, or of a creep
     against an obstacle that the emergency brake stops every other step, or drives on where
     backing up is blocked. While the flip holds, the attraction pulls to the look-ahead
-    point reflected through the car when that lies on the other side, so the car leaves
-    in the flipped direction, steering its front towards the route."""
+    point mirrored across the car's lateral axis when that lies on the other side, so the
+    car leaves in the flipped direction with its heading still turning towards the route."""
     stall_speed: float = 0.12
     """Low-passed speed below which the car counts as standing still [m/s]."""
     stall_filter: float = 0.5
@@ -560,7 +560,11 @@ class GlobalPotentialFieldPolicy:
             local = self.local if reversing else self.local_forward
             attract = lookahead
             if mem[_R["mode_hold"]] > 0.0 and (lookahead[0] > 0.0) == reversing:
-                attract = (-lookahead[0], -lookahead[1])  # leave in the flipped direction
+                # Leave in the flipped direction, mirrored across the car's lateral axis:
+                # Bemporad's law moves the front point towards the attractor, so in the
+                # flipped direction the heading keeps turning towards the route (a
+                # three-point turn).
+                attract = (-lookahead[0], lookahead[1])
             attract = _within_bearing(attract, cfg.max_bearing, reversing)
             limit = self._regulated_speed(crop, points, lookahead)
             action, mem[:_L], diagnostics = local.decide(
