@@ -172,6 +172,11 @@ class GlobalPolicyConfig:
     than this (body x below it) [m]; forwards again once it lies ahead (body x > 0). In
     between, the last direction is kept. Forwards, the local layer never reverses (its
     repulsion brakes instead of backing the car into space its laser has not seen)."""
+    predict_time: float = 1.0
+    """Moving tracks are left out of the map where they are and drawn in where their disc
+    goes over the next this many seconds at their tracked velocity [s] (0: left out
+    altogether): the route passes behind a crosser, and a route it will cross is
+    replanned as blocked."""
     max_bearing: float = 1.0
     """The attraction pulls to the look-ahead point turned, about the car, to within this
     angle of the driving direction (body +x forwards, −x in reverse) [rad]: Bemporad's
@@ -203,6 +208,13 @@ class GlobalPolicyConfig:
         positive(o, slow_distance=self.slow_distance, turn_radius=self.turn_radius)
         positive(o, min_speed=self.min_speed)
         in_range(o, "max_bearing", self.max_bearing, 0.0, math.pi)
+        check(
+            is_number(self.predict_time) and 0.0 <= self.predict_time <= 10.0,
+            o,
+            "predict_time",
+            self.predict_time,
+            "must be a number in [0, 10]",
+        )
         check(
             0 <= self.stop_distance < self.slow_distance,
             o,
@@ -345,22 +357,46 @@ class GlobalPotentialFieldPolicy:
         return window
 
     def _moving_discs(self, obstacles: NDArray | None, pose: NDArray) -> NDArray[np.float64]:
-        """Window-frame discs (x, y, r) of the moving tracks."""
+        """Window-frame discs (x, y, r, vx, vy) of the moving tracks (velocity over ground)."""
         if obstacles is None:
-            return np.zeros((0, 3))
+            return np.zeros((0, 5))
         rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
         speed = np.hypot(rows[:, OBSTACLE_INDEX["vx"]], rows[:, OBSTACLE_INDEX["vy"]])
         keep = (rows[:, OBSTACLE_INDEX["valid"]] > 0.5) & (speed >= self.config.local.moving_speed)
         rows = rows[keep]
         c, s = math.cos(pose[2]), math.sin(pose[2])
         bx, by = rows[:, OBSTACLE_INDEX["x"]], rows[:, OBSTACLE_INDEX["y"]]
+        vx, vy = rows[:, OBSTACLE_INDEX["vx"]], rows[:, OBSTACLE_INDEX["vy"]]
         return np.column_stack(
             (
                 pose[0] + c * bx - s * by,
                 pose[1] + s * bx + c * by,
                 rows[:, OBSTACLE_INDEX["radius"]],
+                c * vx - s * vy,
+                s * vx + c * vy,
             )
         )
+
+    def _mark_predicted(self, occupied: NDArray[np.bool_], movers: NDArray[np.float64]) -> None:
+        """Mark the cells each mover's disc sweeps over the next ``predict_time`` seconds."""
+        horizon = self.config.predict_time
+        if horizon <= 0 or len(movers) == 0:
+            return
+        cell = self.planner.cell
+        ny, nx = occupied.shape
+        for x, y, r, vx, vy in movers:
+            for t in np.arange(0.0, horizon + 1e-9, 0.25):
+                cx, cy = x + vx * t, y + vy * t
+                k = int(math.ceil(r / cell)) + 1
+                c0, r0 = int(cx // cell), int(cy // cell)
+                rows = np.arange(max(r0 - k, 0), min(r0 + k + 1, ny))
+                cols = np.arange(max(c0 - k, 0), min(c0 + k + 1, nx))
+                if len(rows) == 0 or len(cols) == 0:
+                    continue
+                dy = (rows + 0.5) * cell - cy
+                dx = (cols + 0.5) * cell - cx
+                near = dy[:, None] ** 2 + dx[None, :] ** 2 <= r * r
+                occupied[np.ix_(rows, cols)] |= near
 
     def _replan_reason(
         self, mem: NDArray[np.float64], occupied: NDArray[np.bool_], pose: NDArray, goal
@@ -511,7 +547,9 @@ class GlobalPotentialFieldPolicy:
         if cfg.use_scan:
             window = self._window_with_scan(window, pose, points)
 
-        occupied = self.planner.occupied(window, self._moving_discs(obstacles, pose))
+        movers = self._moving_discs(obstacles, pose)
+        occupied = self.planner.occupied(window, movers[:, :3])
+        self._mark_predicted(occupied, movers)
         reason = self._replan_reason(mem, occupied, pose, goal)
         if reason is not None:
             route = self.planner.plan(
