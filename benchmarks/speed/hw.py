@@ -21,6 +21,7 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
 
     from carnav_env.scenarios import make_scenario
     from controllers import make_policy
+    from controllers.registry import policy_env_config
     from hw.adapter import RealTimeAdapter
     from hw.clock import ManualClock
     from hw.config import HwConfig
@@ -64,29 +65,43 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
         ("hw: NMEA GGA parse (pynmea2)", _per_call_us(lambda: nmea.parse_line(gga), n), "us"),
     ]
     layout = make_scenario("paper").sample(rng)
-    cfg = HwConfig(target=layout.target, bounds=layout.bounds)
-    clock = ManualClock()
     sim = 3.0 if quick else 30.0
-    with EmulatedVehicle(cfg, layout, clock, np.random.default_rng(0)) as veh:
-        adapter = RealTimeAdapter(
-            veh.config, make_policy("potential-field", cfg.env), veh.hub, veh.daq, clock
-        )
-        step = adapter.step
-        spent = [0.0]
+    for policy in ("potential-field", "potential-field-global"):
+        env = policy_env_config(policy, HwConfig().env)
+        cfg = HwConfig(env=env, target=layout.target, bounds=layout.bounds)
+        clock = ManualClock()
+        with EmulatedVehicle(cfg, layout, clock, np.random.default_rng(0)) as veh:
+            adapter = RealTimeAdapter(
+                veh.config, make_policy(policy, cfg.env), veh.hub, veh.daq, clock
+            )
+            step = adapter.step
+            ticks: list[float] = []
 
-        def timed_step(overrun: bool = False):
-            t0 = time.perf_counter()
-            rec = step(overrun)
-            spent[0] += time.perf_counter() - t0
-            return rec
+            def timed_step(overrun: bool = False, _step=step, _ticks=ticks):
+                t0 = time.perf_counter()
+                rec = _step(overrun)
+                _ticks.append(time.perf_counter() - t0)
+                return rec
 
-        adapter.step = timed_step  # type: ignore[method-assign]
-        veh.start()
-        adapter.fsm.start()
-        res = run_lockstep(adapter, veh, sim)
-    rows += [
-        ("hw: adapter tick (perception+policy+safety)", spent[0] / res.ticks * 1e3, "ms"),
-        ("hw: emulated stack, lock-step, per tick", res.wall_time / res.ticks * 1e3, "ms"),
-        ("hw: emulated stack, lock-step, sim/wall", res.sim_time / res.wall_time, "x"),
-    ]
+            adapter.step = timed_step  # type: ignore[method-assign]
+            veh.start()
+            adapter.fsm.start()
+            res = run_lockstep(adapter, veh, sim)
+        t = np.array(ticks)
+        if policy == "potential-field":
+            rows += [
+                ("hw: adapter tick (perception+policy+safety)", t.mean() * 1e3, "ms"),
+                ("hw: emulated stack, lock-step, per tick", res.wall_time / res.ticks * 1e3, "ms"),
+                ("hw: emulated stack, lock-step, sim/wall", res.sim_time / res.wall_time, "x"),
+            ]
+        else:
+            rows += [
+                (f"hw: adapter tick with {policy}, mean", t.mean() * 1e3, "ms"),
+                (f"hw: adapter tick with {policy}, max", t.max() * 1e3, "ms"),
+                (
+                    f"hw: ticks of {policy} over the {adapter.dt * 1e3:.0f} ms period",
+                    float(np.sum(t > adapter.dt)),
+                    f"of {len(t)}",
+                ),
+            ]
     return rows
