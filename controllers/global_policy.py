@@ -593,6 +593,8 @@ class GlobalPotentialFieldPolicy:
             target = self._lookahead_point(pts, s_car, occupied, pose)
             dx, dy = target[0] - pose[0], target[1] - pose[1]
             lookahead = (c * dx + s * dy, -s * dx + c * dy)
+            if mem[_R["reaches_goal"]] and math.dist(target, pts[-1]) < 1e-9:
+                lookahead = (gbx, gby)  # the route's end: the goal where it is now
             self._choose_direction(mem, lookahead[0], float(state[STATE_INDEX["speed"]]))
             reversing = bool(mem[_R["reversing"]])
             local = self.local if reversing else self.local_forward
