@@ -359,3 +359,10 @@ def test_registered_env_configs_get_the_map_option():
     fast = policy_env_config("potential-field-global", registered_env_config("CarNav-fast-v0"))
     assert fast.decision_hz == FAST_CONFIG["decision_hz"] and fast.map == MapObservationConfig()
     assert registered_env_config("CarNav-v0") == CarNavConfig()
+
+
+def test_a_moving_target_is_caught_not_trailed():
+    # The target walks away at 0.5 m/s; attraction to the route's stale end trailed it at
+    # 0.7 m until the time limit.
+    info, _, _, _ = drive("moving-target", 200_000, steps=1200)
+    assert info["goal_reached"] and not info["collision"] and info["sim_time"] < 20.0
