@@ -172,11 +172,23 @@ class GlobalPolicyConfig:
     than this (body x below it) [m]; forwards again once it lies ahead (body x > 0). In
     between, the last direction is kept. Forwards, the local layer never reverses (its
     repulsion brakes instead of backing the car into space its laser has not seen)."""
-    predict_time: float = 1.0
-    """Moving tracks are left out of the map where they are and drawn in where their disc
-    goes over the next this many seconds at their tracked velocity [s] (0: left out
-    altogether): the route passes behind a crosser, and a route it will cross is
-    replanned as blocked."""
+    predict_time: float = 0.0
+    """Moving tracks are left out of the route's map where they are; with a positive value
+    they are drawn in where their disc goes over the next this many seconds at their
+    tracked velocity [s] (a route they will cross is then replanned round them; off by
+    default: a detour round a crosser's path tends to run in front of it)."""
+    trail_time: float = 5.0
+    """Moving tracks are left out of the route's map also where they were over the last this
+    many seconds at their tracked velocity [s]: the hits a mover leaves in the grid are not
+    a wall."""
+    yield_time: float = 3.0
+    """Yield to movers: where a moving track's disc will pass over the route ahead within
+    this many seconds (at its tracked velocity) [s], the speed is capped so that braking at
+    ``a_max`` stops ``yield_margin`` before that point of the route; 0: never yield. Not
+    when the point is within ``yield_margin`` of the car (already in the mover's way: the
+    car drives on out of it)."""
+    yield_margin: float = 1.5
+    """Distance kept before a mover's path along the route [m]."""
     max_bearing: float = 1.0
     """The attraction pulls to the look-ahead point turned, about the car, to within this
     angle of the driving direction (body +x forwards, −x in reverse) [rad]: Bemporad's
@@ -206,7 +218,21 @@ class GlobalPolicyConfig:
         positive(o, stall_speed=self.stall_speed, hold_time=self.hold_time)
         positive(o, stall_filter=self.stall_filter)
         positive(o, slow_distance=self.slow_distance, turn_radius=self.turn_radius)
-        positive(o, min_speed=self.min_speed)
+        positive(o, min_speed=self.min_speed, yield_margin=self.yield_margin)
+        check(
+            is_number(self.trail_time) and 0.0 <= self.trail_time <= 30.0,
+            o,
+            "trail_time",
+            self.trail_time,
+            "must be a number in [0, 30]",
+        )
+        check(
+            is_number(self.yield_time) and 0.0 <= self.yield_time <= 10.0,
+            o,
+            "yield_time",
+            self.yield_time,
+            "must be a number in [0, 10]",
+        )
         in_range(o, "max_bearing", self.max_bearing, 0.0, math.pi)
         check(
             is_number(self.predict_time) and 0.0 <= self.predict_time <= 10.0,
@@ -377,9 +403,43 @@ class GlobalPotentialFieldPolicy:
             )
         )
 
-    def _mark_predicted(self, occupied: NDArray[np.bool_], movers: NDArray[np.float64]) -> None:
-        """Mark the cells each mover's disc sweeps over the next ``predict_time`` seconds."""
-        horizon = self.config.predict_time
+    def _trail_discs(self, movers: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Discs (x, y, r) over each mover's last ``trail_time`` seconds at its velocity."""
+        steps = np.arange(0.0, self.config.trail_time + 1e-9, 0.25)
+        if len(movers) == 0:
+            return np.zeros((0, 3))
+        x, y, r, vx, vy = (movers[:, i : i + 1] for i in range(5))
+        return np.column_stack(
+            (
+                (x - vx * steps).ravel(),
+                (y - vy * steps).ravel(),
+                np.broadcast_to(r, (len(movers), len(steps))).ravel(),
+            )
+        )
+
+    def _yield_speed(
+        self,
+        movers: NDArray[np.float64],
+        pts: NDArray[np.float64],
+        s_car: float,
+        shape: tuple[int, ...],
+    ) -> float:
+        """The speed from which braking stops ``yield_margin`` before a mover's path (or inf)."""
+        cfg = self.config
+        if cfg.yield_time <= 0 or len(movers) == 0:
+            return math.inf
+        swept = np.zeros(shape, dtype=bool)
+        self._mark_predicted(swept, movers, cfg.yield_time)
+        tail = _tail(pts, s_car)
+        s = self.planner.first_contact(swept, tail, skip=0.0, radius=self.planner.lethal_radius)
+        if s < cfg.yield_margin:  # no contact (−1), or the car is already in the way
+            return math.inf
+        return math.sqrt(2.0 * cfg.local.a_max * (s - cfg.yield_margin))
+
+    def _mark_predicted(
+        self, occupied: NDArray[np.bool_], movers: NDArray[np.float64], horizon: float
+    ) -> None:
+        """Mark the cells each mover's disc sweeps over the next ``horizon`` seconds."""
         if horizon <= 0 or len(movers) == 0:
             return
         cell = self.planner.cell
@@ -548,8 +608,8 @@ class GlobalPotentialFieldPolicy:
             window = self._window_with_scan(window, pose, points)
 
         movers = self._moving_discs(obstacles, pose)
-        occupied = self.planner.occupied(window, movers[:, :3])
-        self._mark_predicted(occupied, movers)
+        occupied = self.planner.occupied(window, self._trail_discs(movers))
+        self._mark_predicted(occupied, movers, cfg.predict_time)
         reason = self._replan_reason(mem, occupied, pose, goal)
         if reason is not None:
             route = self.planner.plan(
@@ -607,6 +667,8 @@ class GlobalPotentialFieldPolicy:
                 attract = (-lookahead[0], lookahead[1])
             attract = _within_bearing(attract, cfg.max_bearing, reversing)
             limit = self._regulated_speed(crop, points, lookahead)
+            s_now = mem[_R["progress"]] if reason is None else 0.0
+            limit = min(limit, self._yield_speed(movers, pts, s_now, occupied.shape))
             action, mem[:_L], diagnostics = local.decide(
                 crop, state, mem[:_L], obstacles, attract, limit, scan
             )

@@ -366,3 +366,39 @@ def test_a_moving_target_is_caught_not_trailed():
     # 0.7 m until the time limit.
     info, _, _, _ = drive("moving-target", 200_000, steps=1200)
     assert info["goal_reached"] and not info["collision"] and info["sim_time"] < 20.0
+
+
+def test_a_movers_trail_is_not_a_wall_and_the_car_yields_to_it():
+    from carnav_env.observation import OBSTACLE_INDEX
+
+    policy = GlobalPotentialFieldPolicy(CFG)
+    # A mover at (42, 40) [m] walks south at 1 m/s; the hits it left over the last 4 s
+    # stand in the map as a wall from y = 40 up to y = 44, across the route 32 -> 52 along
+    # y = 42. Seen from the car at (38.7, 42.2), heading east.
+    win = np.zeros((M, M), dtype=np.uint8)
+    win[80:89, 83:85] = 255  # x in [41.5, 42.5], y in [40, 44.5]
+    pose, goal = (38.7, 42.2, 0.0), (52.2, 42.2)
+    obs = make_obs(win, pose, goal, speed=2.0)
+    row = np.zeros(len(OBSTACLE_FIELDS), np.float32)
+    for name, v in {"x": 42.0 - 38.7, "y": 40.0 - 42.2, "vx": 0.0, "vy": -1.0,
+                    "radius": 0.6, "valid": 1.0}.items():  # fmt: skip
+        row[OBSTACLE_INDEX[name]] = v
+    obs["obstacles"][: len(row)] = row
+    policy.predict(obs)
+    d = policy.last_diagnostics
+    assert len(d["route"]) == 2  # straight through the trail: the route sees no wall
+    # Moving south at 1 m/s it will not reach y = 42 again: no yield, full speed ahead.
+    assert d["speed_limit"] == pytest.approx(CFG.vehicle.max_speed)
+    # The same mover walking north crosses the route ahead within 3 s: the car yields.
+    obs["obstacles"][OBSTACLE_INDEX["vy"]] = 1.0
+    obs["map"][0, 72:81, 83:85] = 255  # its trail now lies south of it
+    obs["map"][0, 81:89, 83:85] = 0
+    policy.predict(obs)
+    d = policy.last_diagnostics
+    a_max, margin = policy.config.local.a_max, policy.config.yield_margin
+    # The swept cells (centres within 0.6 m of the disc's path: x = 41.75, 42.25) meet the
+    # route where it comes within the impassable radius of x = 41.75 (sampled every 1/8 m).
+    contact = 41.75 - policy.planner.lethal_radius - pose[0]
+    stop = math.sqrt(2 * a_max * (contact - margin))
+    assert stop < CFG.vehicle.max_speed
+    assert d["speed_limit"] == pytest.approx(stop, abs=0.15)
