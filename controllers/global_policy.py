@@ -172,21 +172,22 @@ class GlobalPolicyConfig:
     than this (body x below it) [m]; forwards again once it lies ahead (body x > 0). In
     between, the last direction is kept. Forwards, the local layer never reverses (its
     repulsion brakes instead of backing the car into space its laser has not seen)."""
-    predict_time: float = 0.0
-    """Moving tracks are left out of the route's map where they are; with a positive value
-    they are drawn in where their disc goes over the next this many seconds at their
-    tracked velocity [s] (a route they will cross is then replanned round them; off by
-    default: a detour round a crosser's path tends to run in front of it)."""
-    trail_time: float = 5.0
+    predict_time: float = 1.0
+    """Moving tracks are left out of the route's map where they are and drawn in where
+    their disc goes over the next this many seconds at their tracked velocity [s] (0: not
+    drawn); a route they will cross is replanned round them."""
+    trail_time: float = 0.0
     """Moving tracks are left out of the route's map also where they were over the last this
-    many seconds at their tracked velocity [s]: the hits a mover leaves in the grid are not
-    a wall."""
-    yield_time: float = 3.0
+    many seconds at their tracked velocity [s], except where the current scan sees
+    something: the hits a mover leaves in the grid are not a wall. Off by default: the
+    tracker also reports fast false tracks on static structure (up to 4.7 m/s seen in a
+    trap layout), and with it the crossing group was no better (19 of 20)."""
+    yield_time: float = 0.0
     """Yield to movers: where a moving track's disc will pass over the route ahead within
     this many seconds (at its tracked velocity) [s], the speed is capped so that braking at
     ``a_max`` stops ``yield_margin`` before that point of the route; 0: never yield. Not
     when the point is within ``yield_margin`` of the car (already in the mover's way: the
-    car drives on out of it)."""
+    car drives on out of it). Off by default, for the reason of ``trail_time``."""
     yield_margin: float = 1.5
     """Distance kept before a mover's path along the route [m]."""
     max_bearing: float = 1.0
@@ -604,11 +605,14 @@ class GlobalPotentialFieldPolicy:
         mem[_R["last_map_x"]], mem[_R["last_map_y"]] = pose[0], pose[1]
         mem[_R["plan_age"]] += dt
         points = np.zeros((0, 2)) if scan is None else self.local.scan_points(scan)
-        if cfg.use_scan:
-            window = self._window_with_scan(window, pose, points)
-
         movers = self._moving_discs(obstacles, pose)
+        # The map without the movers' trails; then what the laser sees now, without the
+        # movers themselves (a trail of a false track cannot erase a wall the laser sees).
         occupied = self.planner.occupied(window, self._trail_discs(movers))
+        if cfg.use_scan:
+            seen = self._window_with_scan(np.zeros_like(window), pose, points)
+            occupied |= self.planner.occupied(seen, movers[:, :3])
+            window = self._window_with_scan(window, pose, points)
         self._mark_predicted(occupied, movers, cfg.predict_time)
         reason = self._replan_reason(mem, occupied, pose, goal)
         if reason is not None:

@@ -371,7 +371,8 @@ def test_a_moving_target_is_caught_not_trailed():
 def test_a_movers_trail_is_not_a_wall_and_the_car_yields_to_it():
     from carnav_env.observation import OBSTACLE_INDEX
 
-    policy = GlobalPotentialFieldPolicy(CFG)
+    config = GlobalPolicyConfig(trail_time=5.0, yield_time=3.0, predict_time=0.0)
+    policy = GlobalPotentialFieldPolicy(CFG, config)
     # A mover at (42, 40) [m] walks south at 1 m/s; the hits it left over the last 4 s
     # stand in the map as a wall from y = 40 up to y = 44, across the route 32 -> 52 along
     # y = 42. Seen from the car at (38.7, 42.2), heading east.
