@@ -608,11 +608,16 @@ class GlobalPotentialFieldPolicy:
         movers = self._moving_discs(obstacles, pose)
         # The map without the movers' trails; then what the laser sees now, without the
         # movers themselves (a trail of a false track cannot erase a wall the laser sees).
-        occupied = self.planner.occupied(window, self._trail_discs(movers))
-        if cfg.use_scan:
-            seen = self._window_with_scan(np.zeros_like(window), pose, points)
-            occupied |= self.planner.occupied(seen, movers[:, :3])
-            window = self._window_with_scan(window, pose, points)
+        if cfg.trail_time <= 0.0:  # the same, in one pass
+            if cfg.use_scan:
+                window = self._window_with_scan(window, pose, points)
+            occupied = self.planner.occupied(window, movers[:, :3])
+        else:
+            occupied = self.planner.occupied(window, self._trail_discs(movers))
+            if cfg.use_scan:
+                seen = self._window_with_scan(np.zeros_like(window), pose, points)
+                occupied |= self.planner.occupied(seen, movers[:, :3])
+                window = self._window_with_scan(window, pose, points)
         self._mark_predicted(occupied, movers, cfg.predict_time)
         reason = self._replan_reason(mem, occupied, pose, goal)
         if reason is not None:
