@@ -58,7 +58,6 @@ from numpy.typing import NDArray
 from carnav_env.config import CarNavConfig
 from carnav_env.observation import (
     OBSTACLE_FIELDS,
-    OBSTACLE_INDEX,
     OBSTACLE_SLOTS,
     STATE_FIELDS,
     STATE_INDEX,
@@ -66,6 +65,7 @@ from carnav_env.observation import (
 from carnav_env.validate import check, in_range, is_number, positive
 from controllers.base import Observation, batch_size, episode_starts
 from controllers.local_planner import brake
+from controllers.movers import mark_swept, moving_discs, trail_discs
 from controllers.planning import (
     NO_ROUTE,
     ROUTE_OK,
@@ -79,6 +79,7 @@ from controllers.reference import (
     PotentialFieldPolicy,
     fresh_memory,
 )
+from controllers.route_geometry import point_at, project, tail_from, within_bearing
 from controllers.steering import to_action
 
 ROUTE_FIELDS: tuple[str, ...] = (
@@ -258,63 +259,6 @@ class GlobalPolicyConfig:
         )
 
 
-def _project(
-    points: NDArray[np.float64], p: tuple[float, float], lo: float, hi: float
-) -> tuple[float, float]:
-    """Nearest point to ``p`` of the polyline's stretch between arc lengths lo and hi.
-
-    Returns ``(arc length, distance)`` of that point.
-    """
-    a, seg = points[:-1], np.diff(points, axis=0)
-    length = np.hypot(seg[:, 0], seg[:, 1])
-    begin = np.concatenate(([0.0], np.cumsum(length)[:-1]))
-    t = ((p[0] - a[:, 0]) * seg[:, 0] + (p[1] - a[:, 1]) * seg[:, 1]) / np.maximum(
-        length * length, 1e-18
-    )
-    arc = np.clip(begin + t * length, np.maximum(begin, lo), np.minimum(begin + length, hi))
-    q = a + ((arc - begin) / np.maximum(length, 1e-18))[:, None] * seg
-    d = np.where(
-        (begin <= hi) & (begin + length >= lo), np.hypot(q[:, 0] - p[0], q[:, 1] - p[1]), np.inf
-    )
-    k = int(np.argmin(d))
-    return float(arc[k]), float(d[k])
-
-
-def _within_bearing(
-    point: tuple[float, float], max_bearing: float, reverse: bool
-) -> tuple[float, float]:
-    """The body-frame point turned about the car to within ``max_bearing`` of +x (−x)."""
-    r = math.hypot(point[0], point[1])
-    axis = math.pi if reverse else 0.0
-    b = math.remainder(math.atan2(point[1], point[0]) - axis, 2.0 * math.pi)
-    if abs(b) <= max_bearing:
-        return point
-    b = math.copysign(max_bearing, b) + axis
-    return (r * math.cos(b), r * math.sin(b))
-
-
-def _point_at(points: NDArray[np.float64], s: float) -> tuple[float, float]:
-    """The point at arc length ``s`` along the polyline (clamped to its ends)."""
-    seg = np.diff(points, axis=0)
-    length = np.hypot(seg[:, 0], seg[:, 1])
-    ends = np.cumsum(length)
-    if s >= ends[-1]:
-        return float(points[-1, 0]), float(points[-1, 1])
-    k = int(np.searchsorted(ends, s, side="right"))
-    begin = ends[k] - length[k]
-    t = (s - begin) / length[k] if length[k] > 0 else 0.0
-    q = points[k] + t * seg[k]
-    return float(q[0]), float(q[1])
-
-
-def _tail(points: NDArray[np.float64], s: float) -> NDArray[np.float64]:
-    """The polyline from arc length ``s`` on."""
-    seg = np.diff(points, axis=0)
-    ends = np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))
-    k = int(np.searchsorted(ends, s, side="right"))
-    return np.vstack([_point_at(points, s), points[k + 1 :]])
-
-
 class GlobalPotentialFieldPolicy:
     """``potential-field-global`` behind SB3's ``predict`` (see the module docstring).
 
@@ -383,41 +327,6 @@ class GlobalPotentialFieldPolicy:
         window[0, row[ok], col[ok]] = 255
         return window
 
-    def _moving_discs(self, obstacles: NDArray | None, pose: NDArray) -> NDArray[np.float64]:
-        """Window-frame discs (x, y, r, vx, vy) of the moving tracks (velocity over ground)."""
-        if obstacles is None:
-            return np.zeros((0, 5))
-        rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
-        speed = np.hypot(rows[:, OBSTACLE_INDEX["vx"]], rows[:, OBSTACLE_INDEX["vy"]])
-        keep = (rows[:, OBSTACLE_INDEX["valid"]] > 0.5) & (speed >= self.config.local.moving_speed)
-        rows = rows[keep]
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        bx, by = rows[:, OBSTACLE_INDEX["x"]], rows[:, OBSTACLE_INDEX["y"]]
-        vx, vy = rows[:, OBSTACLE_INDEX["vx"]], rows[:, OBSTACLE_INDEX["vy"]]
-        return np.column_stack(
-            (
-                pose[0] + c * bx - s * by,
-                pose[1] + s * bx + c * by,
-                rows[:, OBSTACLE_INDEX["radius"]],
-                c * vx - s * vy,
-                s * vx + c * vy,
-            )
-        )
-
-    def _trail_discs(self, movers: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Discs (x, y, r) over each mover's last ``trail_time`` seconds at its velocity."""
-        steps = np.arange(0.0, self.config.trail_time + 1e-9, 0.25)
-        if len(movers) == 0:
-            return np.zeros((0, 3))
-        x, y, r, vx, vy = (movers[:, i : i + 1] for i in range(5))
-        return np.column_stack(
-            (
-                (x - vx * steps).ravel(),
-                (y - vy * steps).ravel(),
-                np.broadcast_to(r, (len(movers), len(steps))).ravel(),
-            )
-        )
-
     def _yield_speed(
         self,
         movers: NDArray[np.float64],
@@ -430,34 +339,12 @@ class GlobalPotentialFieldPolicy:
         if cfg.yield_time <= 0 or len(movers) == 0:
             return math.inf
         swept = np.zeros(shape, dtype=bool)
-        self._mark_predicted(swept, movers, cfg.yield_time)
-        tail = _tail(pts, s_car)
+        mark_swept(swept, movers, cfg.yield_time, self.planner.cell)
+        tail = tail_from(pts, s_car)
         s = self.planner.first_contact(swept, tail, skip=0.0, radius=self.planner.lethal_radius)
         if s < cfg.yield_margin:  # no contact (−1), or the car is already in the way
             return math.inf
         return math.sqrt(2.0 * cfg.local.a_max * (s - cfg.yield_margin))
-
-    def _mark_predicted(
-        self, occupied: NDArray[np.bool_], movers: NDArray[np.float64], horizon: float
-    ) -> None:
-        """Mark the cells each mover's disc sweeps over the next ``horizon`` seconds."""
-        if horizon <= 0 or len(movers) == 0:
-            return
-        cell = self.planner.cell
-        ny, nx = occupied.shape
-        for x, y, r, vx, vy in movers:
-            for t in np.arange(0.0, horizon + 1e-9, 0.25):
-                cx, cy = x + vx * t, y + vy * t
-                k = int(math.ceil(r / cell)) + 1
-                c0, r0 = int(cx // cell), int(cy // cell)
-                rows = np.arange(max(r0 - k, 0), min(r0 + k + 1, ny))
-                cols = np.arange(max(c0 - k, 0), min(c0 + k + 1, nx))
-                if len(rows) == 0 or len(cols) == 0:
-                    continue
-                dy = (rows + 0.5) * cell - cy
-                dx = (cols + 0.5) * cell - cx
-                near = dy[:, None] ** 2 + dx[None, :] ** 2 <= r * r
-                occupied[np.ix_(rows, cols)] |= near
 
     def _replan_reason(
         self, mem: NDArray[np.float64], occupied: NDArray[np.bool_], pose: NDArray, goal
@@ -478,11 +365,11 @@ class GlobalPotentialFieldPolicy:
             return "goal-moved"
         pts = mem[_PTS : _PTS + 2 * n].reshape(n, 2)
         progress = mem[_R["progress"]]
-        s, dev = _project(pts, (pose[0], pose[1]), progress - 1.0, progress + 3.0)
+        s, dev = project(pts, (pose[0], pose[1]), progress - 1.0, progress + 3.0)
         mem[_R["progress"]] = s
         if dev > cfg.max_deviation:
             return "deviation"
-        tail = _tail(pts, s)
+        tail = tail_from(pts, s)
         if not mem[_R["reaches_goal"]]:
             left = float(np.sum(np.hypot(*np.diff(tail, axis=0).T))) if len(tail) > 1 else 0.0
             if left < cfg.lookahead + 2.0:
@@ -554,7 +441,7 @@ class GlobalPotentialFieldPolicy:
         car = (float(pose[0]), float(pose[1]))
         target = car
         for frac in (1.0, 0.75, 0.5, 0.375):
-            target = _point_at(pts, s_car + frac * cfg.lookahead)
+            target = point_at(pts, s_car + frac * cfg.lookahead)
             line = np.array([car, target])
             if self.planner.first_contact(occupied, line, 0.5, cfg.sight_clearance) < 0.0:
                 break
@@ -605,7 +492,7 @@ class GlobalPotentialFieldPolicy:
         mem[_R["last_map_x"]], mem[_R["last_map_y"]] = pose[0], pose[1]
         mem[_R["plan_age"]] += dt
         points = np.zeros((0, 2)) if scan is None else self.local.scan_points(scan)
-        movers = self._moving_discs(obstacles, pose)
+        movers = moving_discs(obstacles, pose, cfg.local.moving_speed)
         # The map without the movers' trails; then what the laser sees now, without the
         # movers themselves (a trail of a false track cannot erase a wall the laser sees).
         if cfg.trail_time <= 0.0:  # the same, in one pass
@@ -613,12 +500,12 @@ class GlobalPotentialFieldPolicy:
                 window = self._window_with_scan(window, pose, points)
             occupied = self.planner.occupied(window, movers[:, :3])
         else:
-            occupied = self.planner.occupied(window, self._trail_discs(movers))
+            occupied = self.planner.occupied(window, trail_discs(movers, cfg.trail_time))
             if cfg.use_scan:
                 seen = self._window_with_scan(np.zeros_like(window), pose, points)
                 occupied |= self.planner.occupied(seen, movers[:, :3])
                 window = self._window_with_scan(window, pose, points)
-        self._mark_predicted(occupied, movers, cfg.predict_time)
+        mark_swept(occupied, movers, cfg.predict_time, self.planner.cell)
         reason = self._replan_reason(mem, occupied, pose, goal)
         if reason is not None:
             route = self.planner.plan(
@@ -674,7 +561,7 @@ class GlobalPotentialFieldPolicy:
                 # flipped direction the heading keeps turning towards the route (a
                 # three-point turn).
                 attract = (-lookahead[0], lookahead[1])
-            attract = _within_bearing(attract, cfg.max_bearing, reversing)
+            attract = within_bearing(attract, cfg.max_bearing, reversing)
             limit = self._regulated_speed(crop, points, lookahead)
             s_now = mem[_R["progress"]] if reason is None else 0.0
             limit = min(limit, self._yield_speed(movers, pts, s_now, occupied.shape))
