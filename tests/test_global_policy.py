@@ -313,8 +313,9 @@ def test_each_trap_kind_is_solved(kind, seed):
 
 
 @pytest.mark.xfail(
-    reason="reversing out of a corridor narrower than the turning circle: the front swings "
-    "into the wall while the car turns towards a look-ahead point round the corner",
+    reason="the car starts facing the dead end: the 180-degree laser never saw the walls "
+    "behind it, unknown cells are free, so the route cuts diagonally through the unseen "
+    "corridor wall and the car reverses into it",
     strict=False,
 )
 def test_the_car_reverses_out_of_a_dead_end():
