@@ -23,6 +23,8 @@ Implements docs/ALGORITHMS.md §3 (and the grid obstacles of §2.4 B) as pure fu
   application point, from the cluster's nearest cell treated as a disc of radius c/2, so
   ``ρ_s = d_RO − c/2 − r_b``. A compiled kernel over many points at once (the nominal
   points and the finite-difference stencil of the Jacobian); it also sums the potentials.
+* §3.5 (recommended option) — :func:`speed_governor`: the speeds from which braking at
+  ``a_max`` stops short of every obstacle ahead (or behind, for reverse).
 * §6.4 (GNRON) — :func:`goal_fade`: the force of the potential ``min(1, ρ_g/R)^k·U_rep``,
   which vanishes at the goal.
 
@@ -47,6 +49,8 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from carnav_env.validate import check, positive, positive_or_inf
+
 STATUS_OFF = 0
 """Status: the obstacle exerts no force (out of range or receding)."""
 STATUS_ACTIVE = 1
@@ -60,17 +64,6 @@ def _vec2(name: str, value: ArrayLike) -> NDArray[np.float64]:
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be a finite 2-vector, got {value!r}")
     return arr
-
-
-def _positive(**values: float) -> None:
-    for name, value in values.items():
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-
-
-def _check_cap(f_max: float) -> None:
-    if not f_max > 0:  # inf allowed: no cap
-        raise ValueError(f"f_max must be > 0 (inf for no cap), got {f_max!r}")
 
 
 # --- attraction (Eqns 5–8) -------------------------------------------------------------
@@ -136,8 +129,8 @@ def attractive_force(
     Returns:
         ``(2,)`` force.
     """
-    if m_exp < 1 or n_exp < 1:
-        raise ValueError(f"m_exp and n_exp must be >= 1, got m_exp={m_exp!r}, n_exp={n_exp!r}")
+    check(m_exp >= 1, "attractive_force", "m_exp", m_exp, "must be >= 1")
+    check(n_exp >= 1, "attractive_force", "n_exp", n_exp, "must be >= 1")
     dp = _vec2("p_tar", p_tar) - _vec2("p", p)
     dv = _vec2("v_tar", v_tar) - _vec2("v", v)
     out = np.zeros(2)
@@ -207,7 +200,7 @@ def repulsive_potential(
         ``0`` (out of range or receding), ``η(1/(ρ_s − ρ_m) − 1/ρ_0)``, or ``inf`` in the
         "not defined" branch (``v_RO > 0`` and ``ρ_s ≤ ρ_m``).
     """
-    _positive(eta=eta, rho_0=rho_0, a_max=a_max)
+    positive("repulsive_potential", eta=eta, rho_0=rho_0, a_max=a_max)
     d_vec = _vec2("centre", centre) - _vec2("p", p)
     d = math.hypot(*d_vec)
     if d == 0.0:
@@ -294,10 +287,9 @@ def repulsive_force(
         ``((2,) force, status)`` with status one of :data:`STATUS_OFF`,
         :data:`STATUS_ACTIVE`, :data:`STATUS_EMERGENCY`.
     """
-    _positive(eta=eta, rho_0=rho_0, a_max=a_max, eps=eps)
-    _check_cap(f_max)
-    if v_switch > 0.0:
-        raise ValueError(f"v_switch must be <= 0, got {v_switch!r}")
+    positive("repulsive_force", eta=eta, rho_0=rho_0, a_max=a_max, eps=eps)
+    positive_or_inf("repulsive_force", f_max=f_max)
+    check(v_switch <= 0.0, "repulsive_force", "v_switch", v_switch, "must be <= 0")
     p_, v_, c_ = _vec2("p", p), _vec2("v", v), _vec2("centre", centre)
     fx, fy, _, status = _disc_force(
         p_[0],
@@ -351,7 +343,7 @@ def repulsive_jacobian(
     Raises:
         ValueError: in the "not defined" branch, where the force is a cap, not a gradient.
     """
-    _positive(eta=eta, rho_0=rho_0, a_max=a_max)
+    positive("repulsive_jacobian", eta=eta, rho_0=rho_0, a_max=a_max)
     p_, v_ = _vec2("p", p), _vec2("v", v)
     d_vec = _vec2("centre", centre) - p_
     d = math.hypot(*d_vec)
@@ -395,7 +387,7 @@ def central_difference_jacobian(
     Returns:
         ``(2, 2)`` Jacobian, rows = force components, columns = x, y.
     """
-    _positive(h=h)
+    positive("central_difference_jacobian", h=h)
     p_ = _vec2("p", p)
     jac = np.empty((2, 2))
     for j in range(2):
@@ -564,8 +556,8 @@ def cluster_repulsion(
         ``(P, 2)`` summed forces, ``(P,)`` summed potentials U_rep (Eqn 9; ``η(1/ε − 1/ρ_0)``
         where not defined) and ``(P,)`` int8 status, the worst over clusters.
     """
-    _positive(eta=eta, rho_0=rho_0, a_max=a_max, eps=eps)
-    _check_cap(f_max)
+    positive("cluster_repulsion", eta=eta, rho_0=rho_0, a_max=a_max, eps=eps)
+    positive_or_inf("cluster_repulsion", f_max=f_max)
     pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
     vel = np.ascontiguousarray(velocities, dtype=np.float64).reshape(-1, 2)
     cel = np.ascontiguousarray(cells, dtype=np.float64).reshape(-1, 2)
@@ -607,6 +599,66 @@ def cluster_repulsion(
     return forces, potentials, status
 
 
+# --- speed governor (§3.5) -------------------------------------------------------------
+
+
+def speed_governor(
+    points: ArrayLike,
+    directions: ArrayLike,
+    cells: ArrayLike,
+    cell_radii: ArrayLike,
+    body_radius: float,
+    *,
+    a_max: float,
+    margin: float,
+    eps: float = 0.05,
+) -> tuple[float, float]:
+    """§3.5's speed governor: the speeds from which braking stops short of every obstacle.
+
+    An application point moving with velocity ``u1·e`` (``e`` per point, for u1 = 1)
+    closes in on an obstacle disc at ``v_RO = u1·(eᵀn_RO)``; braking at ``a_max`` stops
+    that approach within the room ``ρ_s − margin`` when
+    ``|v_RO| ≤ sqrt(2a_max·max(ρ_s − margin, ε))`` (``ρ_s = d_RO − r − r_b``; the floor ε
+    lets a car already inside the margin creep along an obstacle it barely closes in on,
+    the emergency brake of §3.5 still guards contact). Over all points and discs ahead
+    (``eᵀn_RO > 0``) this bounds u1 from above; over those behind it bounds the reverse
+    speed.
+
+    Args:
+        points: ``(P, 2)`` application points [m].
+        directions: ``(P, 2)`` their velocity per unit u1 (e.g. ``(cos φ, sin φ)`` for the
+            front axle and ``(cos φ, 0)`` for the rear one, in the body frame).
+        cells: ``(K, 2)`` obstacle disc centres [m].
+        cell_radii: ``(K,)`` their radii [m].
+        body_radius: r_b [m].
+        a_max: Deceleration [m/s²].
+        margin: Clearance kept after braking, d_safe [m].
+        eps: Floor ε on the room [m].
+
+    Returns:
+        ``(forward, reverse)``: u1 ≤ forward and −u1 ≤ reverse [m/s] (``inf`` if unbounded).
+    """
+    positive("speed_governor", a_max=a_max, eps=eps)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    dirs = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
+    cel = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
+    rad = np.asarray(cell_radii, dtype=np.float64).reshape(-1)
+    if len(cel) == 0:
+        return math.inf, math.inf
+    rel = cel[None, :, :] - pts[:, None, :]
+    d = np.hypot(rel[..., 0], rel[..., 1])
+    closing = np.einsum("pkc,pc->pk", rel, dirs) / np.maximum(d, 1e-12)
+    room = np.maximum(d - rad[None, :] - body_radius - margin, eps)
+    with np.errstate(divide="ignore"):
+        limit = np.sqrt(2.0 * a_max * room) / np.abs(closing)
+    forward = limit[closing > 0.0]
+    reverse = limit[closing < 0.0]
+    return (
+        float(forward.min()) if forward.size else math.inf,
+        float(reverse.min()) if reverse.size else math.inf,
+    )
+
+
 # --- goal fade (§6.4, GNRON) -----------------------------------------------------------
 
 
@@ -638,9 +690,8 @@ def goal_fade(
     Returns:
         ``(P, 2)`` faded forces.
     """
-    _positive(radius=radius)
-    if exponent < 1:
-        raise ValueError(f"exponent must be >= 1, got {exponent!r}")
+    positive("goal_fade", radius=radius)
+    check(exponent >= 1, "goal_fade", "exponent", exponent, "must be >= 1")
     f = np.asarray(forces, dtype=np.float64).reshape(-1, 2)
     u = np.asarray(potentials, dtype=np.float64).reshape(-1)
     rel = np.asarray(points, dtype=np.float64).reshape(-1, 2) - _vec2("goal", goal)

@@ -5,7 +5,7 @@ Every built-in policy is one entry of :data:`BUILTIN_POLICIES` (a name and a fac
 are called, so importing :mod:`controllers` imports neither the reference planner's
 dependencies nor torch. A new policy is one more line in that table, for example::
 
-    ("potential-field-global", lazy_factory("controllers.planning", "GlobalPlannerPolicy")),
+    ("my-policy", lazy_factory("my_package.my_module", "MyPolicy")),
 
 or a call of :func:`register_policy` from the code that defines it. A name that is not
 registered is read as the path of a model saved by ``carnav train`` (a ``.zip``), loaded
@@ -15,12 +15,13 @@ stable-baselines3).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
-from carnav_env.config import CarNavConfig
+from carnav_env.config import CarNavConfig, MapObservationConfig, from_dict
 from controllers.base import Policy, RandomPolicy
 
 PolicyFactory = Callable[..., Policy]
@@ -63,6 +64,10 @@ BUILTIN_POLICIES: tuple[tuple[str, PolicyFactory], ...] = (
     ("potential-field", potential_field_factory()),  # paper's planner + docs/ALGORITHMS.md §6
     ("potential-field-paper", potential_field_factory("paper")),  # exactly as published
     ("potential-field-dynamic", potential_field_factory("dynamic")),  # + tracked velocities
+    (  # a route on the sensor-built map, followed by the field (needs obs map/map_pose)
+        "potential-field-global",
+        lazy_factory("controllers.global_policy", "GlobalPotentialFieldPolicy"),
+    ),
     ("random", random_factory),
 )
 """The built-in policies: ``(name, factory)``, one line each."""
@@ -88,6 +93,33 @@ for _name, _factory in BUILTIN_POLICIES:
 def policy_names() -> tuple[str, ...]:
     """Registered policy names, sorted."""
     return tuple(sorted(_REGISTRY))
+
+
+def registered_env_config(env_id: str) -> CarNavConfig:
+    """The ``CarNavConfig`` an env id is registered with (``CarNavConfig()`` if none)."""
+    import gymnasium as gym
+
+    config = gym.spec(env_id).kwargs.get("config")
+    if isinstance(config, dict):  # e.g. CarNav-fast-v0's FAST_CONFIG
+        return from_dict(CarNavConfig, config)
+    return CarNavConfig() if config is None else config
+
+
+def policy_env_config(name: str, env_config: CarNavConfig | None = None) -> CarNavConfig:
+    """``env_config`` with the observation keys that policy ``name`` reads switched on.
+
+    ``potential-field-global`` reads the map window: ``map = MapObservationConfig()``
+    unless ``env_config.map`` is already set. Every other policy gets ``env_config``
+    unchanged (``CarNavConfig()`` if omitted).
+    """
+    env_config = CarNavConfig() if env_config is None else env_config
+    if name in MAP_POLICIES and env_config.map is None:
+        return dataclasses.replace(env_config, map=MapObservationConfig())
+    return env_config
+
+
+MAP_POLICIES: frozenset[str] = frozenset({"potential-field-global"})
+"""Registered policies that read the observation's ``map`` and ``map_pose``."""
 
 
 def policy_kind(name: str) -> Literal["registered", "model"]:
@@ -148,7 +180,10 @@ __all__ = [
     "lazy_factory",
     "make_policy",
     "policy_kind",
+    "MAP_POLICIES",
+    "policy_env_config",
     "policy_names",
+    "registered_env_config",
     "potential_field_factory",
     "random_factory",
     "register_policy",
