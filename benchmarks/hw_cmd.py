@@ -107,7 +107,10 @@ def _config(args: HwOptions) -> HwConfig:
         )
     if args.position_source:
         cfg = dataclasses.replace(cfg, position_source=args.position_source)
-    return cfg
+    from controllers.registry import policy_env_config
+
+    # the observation keys the policy reads (the map window for potential-field-global)
+    return dataclasses.replace(cfg, env=policy_env_config(args.policy, cfg.env))
 
 
 def _load_mission(args: HwOptions):  # noqa: ANN202 - a carnav_env.missions.Mission

@@ -7,6 +7,7 @@ that the emulated receivers, the drivers and the perception all use the mission'
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -14,6 +15,7 @@ from dataclasses import dataclass
 import gpxpy
 import gymnasium as gym
 import numpy as np
+import pytest
 from shapely.geometry import LineString
 
 import carnav_env  # noqa: F401
@@ -21,6 +23,7 @@ from carnav_env.missions import Mission
 from carnav_env.scenarios import Layout, MissionScenario
 from controllers import make_policy
 from controllers.mission_evaluation import run_mission
+from controllers.registry import policy_env_config
 from hw.adapter import RealTimeAdapter
 from hw.clock import ManualClock
 from hw.config import HwConfig
@@ -48,12 +51,14 @@ class Fixed:
 
 
 @contextmanager
-def emulated(m, layout, policy=None, log=None):
+def emulated(m, layout, policy=None, log=None, name="potential-field"):
     clock = ManualClock()
-    cfg = mission_hw_config(HwConfig(), m, bounds=layout.bounds)
+    hw = HwConfig()
+    hw = dataclasses.replace(hw, env=policy_env_config(name, hw.env))
+    cfg = mission_hw_config(hw, m, bounds=layout.bounds)
     veh = EmulatedVehicle(cfg, layout, clock, np.random.default_rng(0), raw_sink=log)
     try:
-        policy = policy or make_policy("potential-field", cfg.env)
+        policy = policy or make_policy(name, cfg.env)
         adapter = RealTimeAdapter(veh.config, policy, veh.hub, veh.daq, clock, log=log, mission=m)
         veh.start()
         adapter.fsm.start()
@@ -63,12 +68,13 @@ def emulated(m, layout, policy=None, log=None):
         veh.close()
 
 
-def test_emulated_mission_completes_on_the_env_track(tmp_path):
+@pytest.mark.parametrize("name", ["potential-field", "potential-field-global"])
+def test_emulated_mission_completes_on_the_env_track(tmp_path, name):
     m = mission()
     layout = MissionScenario(m).sample(np.random.default_rng(3))  # clutter along the legs
     assert len(layout.circles) + len(layout.polygons) > 0
     raw = RawLogWriter(tmp_path / "run.raw", {"mission": "square"})
-    with emulated(m, layout, log=raw) as (adapter, veh):
+    with emulated(m, layout, log=raw, name=name) as (adapter, veh):
         res = run_lockstep(adapter, veh, layout.time_limit)
         records = list(adapter.records)
     raw.close()
@@ -88,8 +94,9 @@ def test_emulated_mission_completes_on_the_env_track(tmp_path):
     pts = g.tracks[0].segments[0].points
     hw_xy = m.to_xy([p.latitude for p in pts], [p.longitude for p in pts])
     assert len(g.routes[0].points) == 3
-    env = gym.make("CarNav-v0", scenario=Fixed(layout), max_episode_steps=-1)
-    sim = run_mission(env, make_policy("potential-field", env.unwrapped.config), 0, keep_track=True)
+    config = policy_env_config(name)
+    env = gym.make("CarNav-v0", scenario=Fixed(layout), config=config, max_episode_steps=-1)
+    sim = run_mission(env, make_policy(name, env.unwrapped.config), 0, keep_track=True)
     assert sim.complete
     gap = LineString(np.array(sim.track)).hausdorff_distance(LineString(hw_xy))
     assert gap < 3.0, f"emulated and simulated tracks differ by up to {gap:.2f} m"

@@ -54,6 +54,16 @@ def test_cli_drives_the_mission_writes_the_track_and_replays_it(mission_file, tm
     assert "mission 'yard': 2 of 2 waypoints reached" in out
 
 
+def test_cli_switches_on_the_map_keys_potential_field_global_reads(mission_file):
+    # without them the policy raises and the safety layer stops the car at the first tick
+    path, _ = mission_file
+    args = ("hw", "--mission", str(path), "--emulate", "--lockstep")
+    rc, out = run(*args, "--policy", "potential-field-global")
+    assert rc == 0, out
+    assert "waypoints 2/2 complete=True reached=True collided=False" in out
+    assert "policy:exception" not in out
+
+
 def test_bad_mission_file_is_one_line_and_exit_2(tmp_path, capsys):
     bad = tmp_path / "bad.gpx"
     bad.write_text("<gpx")
