@@ -2,7 +2,7 @@
 
 The suite (``controllers.evaluation.SuiteConfig``) is the paper's scenarios plus
 ``random`` layouts at several difficulty levels (≥ 200 by default) and a dynamic section
-(``crossing``, ``moving-target`` and ``dynamic``) and a ``trap`` section (issue 14),
+(``crossing``, ``moving-target`` and ``dynamic``) and a ``trap`` section,
 each episode a fixed reset seed. Per
 policy and group it reports success, collision and timeout rates (Wilson score
 intervals), mean time to goal (Student t), median time to goal (percentile bootstrap),

@@ -1,4 +1,4 @@
-"""One episode's world (ALGORITHMS §5): the :class:`Layout` a scenario samples.
+"""One episode's world (docs/ALGORITHMS.md §5): the :class:`Layout` a scenario samples.
 
 World frame: x east, y north, heading counter-clockwise from +x; metres, radians.
 """

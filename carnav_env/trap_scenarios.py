@@ -1,4 +1,4 @@
-"""The ``trap`` scenario family (issue 14): layouts that trap a purely local planner.
+"""The ``trap`` scenario family (docs/ALGORITHMS.md §5.4): layouts that trap a purely local planner.
 
 Every layout has a way through, checked on its ground truth with
 :func:`carnav_env.pathfinding.shortest_path` when it is drawn (docs/ALGORITHMS.md §6.1).

@@ -5,7 +5,7 @@ Two sources, both in the body frame of the estimated car centre (x forward, y le
 * the egocentric crop (observation ``grid``): cells at or above ``round(255·τ)`` are
   obstacle cells, split into 8-connected clusters (``scipy.ndimage.label``); only cells
   within reach of the force application points are kept;
-* the tracked obstacles (observation ``obstacles``, issue 8): a valid track *matches*
+* the tracked obstacles (``obstacles``, docs/ALGORITHMS.md §2.5): a valid track *matches*
   every cluster with a cell within its radius plus one grid cell of its centre, and a
   cluster takes the velocity of its nearest matching track; tracks that match nothing,
   and moving ones in place of the clusters they match, become discs of their own.

@@ -207,8 +207,8 @@ class SuiteConfig:
     dynamic_seed: int = 200_000
     """Seed of the first layout of each dynamic scenario (then +1 per layout)."""
     trap_layouts: int = 0
-    """Seeded ``trap`` layouts (issue 14: U-pockets, off-axis wall gaps, disc curtains,
-    corridors with a turn), one group; 0 (the default here) leaves the section out;
+    """Seeded ``trap`` layouts (docs/ALGORITHMS.md §5.4: U-pockets, off-axis wall gaps, curtains,
+    of discs, corridors with a turn), one group; 0 (the default here) leaves the section out;
     ``carnav evaluate`` runs 100 unless told."""
     trap_difficulties: tuple[float, ...] = (0.0, 0.5, 1.0)
     """Difficulty levels the trap layouts cycle through."""

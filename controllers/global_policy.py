@@ -1,6 +1,6 @@
 """``potential-field-global``: a route on the sensor-built map, followed by the paper's field.
 
-The classical navigation stack of issue 14 (docs/ALGORITHMS.md §6.1): a global layer
+The classical navigation stack (docs/ALGORITHMS.md §6.7): a global layer
 (:mod:`controllers.planning`) plans a route on the observation's ``map`` window and a
 local layer, the reference controller (:class:`controllers.reference.PotentialFieldPolicy`:
 Ge & Cui forces, Bemporad's law), tracks it by attraction to a look-ahead point on the

@@ -1,6 +1,6 @@
 """Moving tracks on the route planner's map window (docs/ALGORITHMS.md §6.7).
 
-The tracked obstacles of the observation (``obstacles``, ALGORITHMS §2.5) that move, as
+The tracked obstacles of the observation (``obstacles``, docs/ALGORITHMS.md §2.5) that move, as
 window-frame discs with their velocity, where they were (their trail) and where they
 will be (their sweep), for :mod:`controllers.global_policy`.
 """

@@ -23,8 +23,9 @@ Implements docs/ALGORITHMS.md §3 (and the grid obstacles of §2.4 B) as pure fu
   application point, from the cluster's nearest cell treated as a disc of radius c/2, so
   ``ρ_s = d_RO − c/2 − r_b``. A compiled kernel over many points at once (the nominal
   points and the finite-difference stencil of the Jacobian); it also sums the potentials.
-* §3.5 (recommended option) — :func:`speed_governor`: the speeds from which braking at
-  ``a_max`` stops short of every obstacle ahead (or behind, for reverse).
+* §3.5 (recommended option) — :func:`controllers.speed_governor.speed_governor`: the
+  speeds from which braking at ``a_max`` stops short of every obstacle ahead (or behind,
+  for reverse).
 * §6.4 (GNRON) — :func:`goal_fade`: the force of the potential ``min(1, ρ_g/R)^k·U_rep``,
   which vanishes at the goal.
 
@@ -597,66 +598,6 @@ def cluster_repulsion(
         status,
     )
     return forces, potentials, status
-
-
-# --- speed governor (§3.5) -------------------------------------------------------------
-
-
-def speed_governor(
-    points: ArrayLike,
-    directions: ArrayLike,
-    cells: ArrayLike,
-    cell_radii: ArrayLike,
-    body_radius: float,
-    *,
-    a_max: float,
-    margin: float,
-    eps: float = 0.05,
-) -> tuple[float, float]:
-    """§3.5's speed governor: the speeds from which braking stops short of every obstacle.
-
-    An application point moving with velocity ``u1·e`` (``e`` per point, for u1 = 1)
-    closes in on an obstacle disc at ``v_RO = u1·(eᵀn_RO)``; braking at ``a_max`` stops
-    that approach within the room ``ρ_s − margin`` when
-    ``|v_RO| ≤ sqrt(2a_max·max(ρ_s − margin, ε))`` (``ρ_s = d_RO − r − r_b``; the floor ε
-    lets a car already inside the margin creep along an obstacle it barely closes in on,
-    the emergency brake of §3.5 still guards contact). Over all points and discs ahead
-    (``eᵀn_RO > 0``) this bounds u1 from above; over those behind it bounds the reverse
-    speed.
-
-    Args:
-        points: ``(P, 2)`` application points [m].
-        directions: ``(P, 2)`` their velocity per unit u1 (e.g. ``(cos φ, sin φ)`` for the
-            front axle and ``(cos φ, 0)`` for the rear one, in the body frame).
-        cells: ``(K, 2)`` obstacle disc centres [m].
-        cell_radii: ``(K,)`` their radii [m].
-        body_radius: r_b [m].
-        a_max: Deceleration [m/s²].
-        margin: Clearance kept after braking, d_safe [m].
-        eps: Floor ε on the room [m].
-
-    Returns:
-        ``(forward, reverse)``: u1 ≤ forward and −u1 ≤ reverse [m/s] (``inf`` if unbounded).
-    """
-    positive("speed_governor", a_max=a_max, eps=eps)
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    dirs = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
-    cel = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
-    rad = np.asarray(cell_radii, dtype=np.float64).reshape(-1)
-    if len(cel) == 0:
-        return math.inf, math.inf
-    rel = cel[None, :, :] - pts[:, None, :]
-    d = np.hypot(rel[..., 0], rel[..., 1])
-    closing = np.einsum("pkc,pc->pk", rel, dirs) / np.maximum(d, 1e-12)
-    room = np.maximum(d - rad[None, :] - body_radius - margin, eps)
-    with np.errstate(divide="ignore"):
-        limit = np.sqrt(2.0 * a_max * room) / np.abs(closing)
-    forward = limit[closing > 0.0]
-    reverse = limit[closing < 0.0]
-    return (
-        float(forward.min()) if forward.size else math.inf,
-        float(reverse.min()) if reverse.size else math.inf,
-    )
 
 
 # --- goal fade (§6.4, GNRON) -----------------------------------------------------------

@@ -99,8 +99,8 @@ from controllers.potential_field import (
     attractive_jacobian,
     cluster_repulsion,
     goal_fade,
-    speed_governor,
 )
+from controllers.speed_governor import speed_governor
 from controllers.steering import steer_rate, steering_law, to_action
 from controllers.trap import TRAP_FIELDS, TrapDetector
 
@@ -199,7 +199,7 @@ class PotentialFieldConfig:
     moving_speed: float = 0.3
     """A track at least this fast is moving [m/s] (static ones are ~0.05 m/s)."""
     speed_governor: bool = False
-    """§3.5's speed governor (:func:`controllers.potential_field.speed_governor`): cap u1
+    """§3.5's speed governor (:func:`controllers.speed_governor.speed_governor`): cap u1
     (and the reverse speed) so that braking at ``a_max`` stops each axle point at least
     ``governor_margin`` short of every crop cell and tracked disc it closes in on."""
     governor_margin: float = 0.3

@@ -1,4 +1,4 @@
-"""Decision time of ``potential-field-global`` (issue 14), replans included.
+"""Decision time of ``potential-field-global``, replans included.
 
 Every ``predict`` of the policy is timed where it happens, along whole ``CarNav-v0``
 episodes (20 Hz decisions) of ``random`` layouts (difficulty 0.5) and ``trap`` layouts,

@@ -6,7 +6,7 @@ sends its pending steps, then draws the forces (docs/ALGORITHMS.md §4.2-4.3) as
 estimated body frame (``world/estimate/forces``, ``local/forces``) and plots their
 magnitudes (``plots/forces``) and the command (``plots/command``).
 
-A global planner's diagnostics (``potential-field-global``, ALGORITHMS §6.1) may add
+A global planner's diagnostics (``potential-field-global``, docs/ALGORITHMS.md §6.7) may add
 ``route`` (``(k, 2)`` body-frame vertices, empty without a route), ``lookahead`` (a
 body-frame point or ``None``) and ``replanned`` (the reason, or ``None``): the route is
 drawn as a line strip (``world/estimate/route``, ``local/route``), the look-ahead point as
