@@ -203,10 +203,12 @@ def evaluate_missions(
     """
     from tqdm import tqdm
 
-    from controllers.registry import make_policy
+    from controllers.registry import make_policy, policy_env_config, registered_env_config
 
     integer("evaluate_missions", "n", n, 1)
     integer("evaluate_missions", "seed", seed, 0)
+    # the observation keys the policy reads (the map window for potential-field-global)
+    config = policy_env_config(policy_name, config or registered_env_config(env_id))
     env = make_mission_env(env_id, None, config, **(scenario_options or {}))
     try:
         cfg = env.unwrapped.config

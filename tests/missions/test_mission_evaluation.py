@@ -90,6 +90,14 @@ def test_evaluate_missions_is_seeded_and_writes_json(tmp_path):
         evaluate_missions("potential-field", 0)
 
 
+def test_evaluate_missions_gives_potential_field_global_its_map_keys():
+    # without the map observation the policy raises on the first decision
+    (r,) = evaluate_missions(
+        "potential-field-global", 1, 7, scenario_options={"generator": SMALL}, progress=False
+    )
+    assert r.outcome == "complete"
+
+
 def test_rollout_cli_drives_a_gpx_mission(tmp_path):
     m = Mission.from_xy(ORIGIN, [(0.0, 0.0), (18.0, 0.0), (30.0, 10.0)], name="lane")
     path = tmp_path / "lane.gpx"
