@@ -2,10 +2,12 @@
 
 The suite (``controllers.evaluation.SuiteConfig``) is the paper's scenarios plus
 ``random`` layouts at several difficulty levels (≥ 200 by default) and a dynamic section
-(``crossing``, ``moving-target`` and ``dynamic``), each episode a fixed reset seed. Per
+(``crossing``, ``moving-target`` and ``dynamic``) and a ``trap`` section,
+each episode a fixed reset seed. Per
 policy and group it reports success, collision and timeout rates (Wilson score
 intervals), mean time to goal (Student t), median time to goal (percentile bootstrap),
-path length over the straight start–target distance (t), minimum clearance (t, and the
+path length over the straight start–target distance (t), SPL (success weighted by path
+length, t), minimum clearance (t, and the
 worst episode) and decisions per second (t), and writes ``evaluation.md``,
 ``evaluation.csv``, ``episodes.csv`` and two plots::
 
@@ -19,9 +21,10 @@ timeout rates and SPL per leg in ``missions.md`` and ``missions_<policy>.json``;
 
     carnav evaluate --no-suite --missions 100 --policy potential-field
 
-``--ray ADDRESS`` fans the episodes out as Ray tasks (the ``ray`` extra; ``local`` starts
-a local Ray with ``--ray-cpus`` CPUs); the records are the same as without Ray, apart
-from the decision-rate timings.
+``--shield both`` reports every policy with and without the action shield
+(``controllers.shield``). ``--ray ADDRESS`` fans the episodes out as Ray tasks (the
+``ray`` extra; ``local`` starts a local Ray with ``--ray-cpus`` CPUs); the records are the
+same as without Ray, apart from the decision-rate timings.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 from benchmarks.options import (
     add_dataclass_arguments,
@@ -70,6 +74,8 @@ class EvaluateOptions:
     """First random-layout seed."""
     dynamic_layouts: int = 20
     """Layouts per dynamic scenario (crossing, moving-target, dynamic; 0 skips them)."""
+    trap_layouts: int = 100
+    """Trap layouts (pockets, off-axis gaps, disc curtains, corridors; 0 skips them)."""
     examples: int = 3
     """Random examples in trajectories.png."""
     chunk_size: int = 10
@@ -78,6 +84,9 @@ class EvaluateOptions:
     """Run as Ray tasks at this address (or 'local')."""
     ray_cpus: int | None = None
     """CPUs of a --ray local cluster."""
+    shield: Literal["off", "on", "both"] = "off"
+    """Action shield (controllers.shield): run each policy without it (off), with it (on,
+    labels LABEL+shield) or both, so a shield cannot hide a bad policy."""
     plots: bool = True
     """Draw the PNG plots."""
     json: str | None = None
@@ -121,6 +130,13 @@ def run(args: argparse.Namespace) -> int:
     texts = opts.policy or ("reference=potential-field", "random")
     with user_input():
         policies = [PolicySpec.parse(t, opts.env_id) for t in texts]
+        if opts.shield != "off":
+            shielded = [p.shielded() for p in policies]
+            policies = (
+                shielded
+                if opts.shield == "on"
+                else [q for pair in zip(policies, shielded, strict=True) for q in pair]
+            )
         labels = [p.label for p in policies]
         if len(set(labels)) != len(labels):
             raise ValueError(f"--policy: duplicate labels {labels}; name them LABEL=NAME")
@@ -130,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
             opts.layouts_per_difficulty,
             opts.seed,
             dynamic_layouts=opts.dynamic_layouts,
+            trap_layouts=opts.trap_layouts,
         )
         env_config = None
         if opts.config:
@@ -166,6 +183,12 @@ def run(args: argparse.Namespace) -> int:
                 if suite.dynamic_layouts
                 else ""
             )
+            + (
+                f" + {suite.trap_layouts} trap layouts × difficulty "
+                f"{list(suite.trap_difficulties)} (seeds {suite.trap_seed}…)"
+                if suite.trap_layouts
+                else ""
+            )
         ),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load {load:.1f}, "
         f"{'Ray ' + opts.ray if opts.ray else 'one process'}, {elapsed:.0f} s wall",
@@ -174,12 +197,12 @@ def run(args: argparse.Namespace) -> int:
     files = write_outputs(Path(opts.out), records, episodes, header, env_config, opts.plots)
     if opts.json:
         Path(opts.json).write_text(json.dumps(records, indent=1, default=str))
-    rows = [r for r in summary_table(records) if r["group"] in ("random", "all")]
+    rows = [r for r in summary_table(records) if r["group"] in ("random", "trap", "all")]
     for r in rows:
         print(
             f"{r['policy']:<16} {r['group']:<8} n={int(r['n']):<4} "
             f"success {format_rate(r, 'success')}  collision {format_rate(r, 'collision')}  "
-            f"timeout {format_rate(r, 'timeout')}"
+            f"timeout {format_rate(r, 'timeout')}  SPL {r['spl']:.3f}"
         )
     for k, v in files.items():
         print(f"{k}: {v}")

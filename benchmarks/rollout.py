@@ -85,8 +85,12 @@ def make_env(
     scenario: str,
     config: str | None = None,
     scenario_options: dict[str, Any] | None = None,
+    policy: str | None = None,
 ) -> Any:
     """The env of a rollout from its command-line settings.
+
+    With ``policy``, the observation keys that policy reads are switched on
+    (:func:`controllers.registry.policy_env_config`).
 
     Raises:
         UsageError: for an unknown env id or a missing config file.
@@ -105,6 +109,11 @@ def make_env(
         kwargs["max_episode_steps"] = -1  # the mission's own, length-scaled time limit
     if config:
         kwargs["config"] = load_toml(CarNavConfig, existing_file(config, "--config"))
+    if policy is not None:
+        from controllers.registry import policy_env_config, registered_env_config
+
+        base = kwargs.get("config") or registered_env_config(env_id)
+        kwargs["config"] = policy_env_config(policy, base)
     if scenario_options:
         kwargs["scenario_options"] = scenario_options
     return gym.make(env_id, **kwargs)
@@ -129,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         if path:
             writable_path(path, flag)
     with user_input():
-        env = make_env(opts.env_id, scenario, opts.config, options)
+        env = make_env(opts.env_id, scenario, opts.config, options, opts.policy)
         policy = make_policy(opts.policy, env.unwrapped.config)
     label = Path(opts.mission).stem if opts.mission else scenario
     if opts.record:
