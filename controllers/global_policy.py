@@ -97,6 +97,9 @@ ROUTE_FIELDS: tuple[str, ...] = (
     "stall_time",  # time the car has stood still with a route [s]
     "mode_hold",  # time left during which the driving direction is held [s]
     "mean_speed",  # |speed| low-passed over stall_filter [m/s]
+    "start_x",  # the first decision's pose, in the current window's frame [m] (nan: none)
+    "start_y",
+    "start_heading",  # [rad]
 )
 """Names of the route columns of the policy's state, after the local memory."""
 
@@ -312,6 +315,7 @@ class GlobalPotentialFieldPolicy:
         mem[:, _R["last_map_y"]] = np.nan
         mem[:, _R["route_status"]] = -1.0
         mem[:, _R["mean_speed"]] = 1.0  # no stall before the car had time to start
+        mem[:, _R["start_x"] : _R["start_heading"] + 1] = np.nan
         return mem
 
     # ----------------------------------------------------------------- one decision
@@ -489,6 +493,10 @@ class GlobalPotentialFieldPolicy:
                 pts -= shift
                 mem[_R["plan_goal_x"]] -= shift[0]
                 mem[_R["plan_goal_y"]] -= shift[1]
+                mem[_R["start_x"]] -= shift[0]
+                mem[_R["start_y"]] -= shift[1]
+        else:  # the first decision: the start pose, behind which the laser never looked
+            mem[_R["start_x"] : _R["start_heading"] + 1] = pose
         mem[_R["last_map_x"]], mem[_R["last_map_y"]] = pose[0], pose[1]
         mem[_R["plan_age"]] += dt
         points = np.zeros((0, 2)) if scan is None else self.local.scan_points(scan)
@@ -508,8 +516,9 @@ class GlobalPotentialFieldPolicy:
         mark_swept(occupied, movers, cfg.predict_time, self.planner.cell)
         reason = self._replan_reason(mem, occupied, pose, goal)
         if reason is not None:
+            start = tuple(mem[_R["start_x"] : _R["start_heading"] + 1])
             route = self.planner.plan(
-                window, (pose[0], pose[1]), goal, heading=pose[2], occupied=occupied
+                window, tuple(pose[:2]), goal, (), pose[2], occupied, blind_from=start
             )
             k = len(route.points)
             mem[_PTS:] = 0.0

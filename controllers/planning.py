@@ -12,6 +12,9 @@ One plan (:meth:`RoutePlanner.plan`):
 2. Inflation (:func:`carnav_env.pathfinding.step_costs`): impassable within
    ``lethal_radius`` = half the car's width plus ``lethal_margin`` of an obstacle cell's
    centre, a quadratic extra cost per metre out to ``soft_radius``.
+   Behind the car a rear cost; where that lies behind the start pose too (the laser has
+   never looked there: the map's 0 is never seen, not free), a larger one off the band
+   the car's body sweeps reversing straight back.
 3. A* over the 8-connected cells (:func:`carnav_env.pathfinding.astar`, optimal like
    Dijkstra's navigation function) from the car's cell to the goal's cell (or, for a goal
    beyond the window, to the border cells, each with its straight-line distance to the
@@ -80,12 +83,23 @@ class RoutePlannerConfig:
     """Distance behind the car centre where the extra cost begins [m]."""
     rear_penalty: float = 4.0
     """Extra cost per metre behind the car."""
+    blind_band: float = 0.4
+    """Half-width of the band straight behind the car (along its axis) that a reversal
+    may use at ``rear_penalty`` alone [m]; half the car's width by default."""
+    blind_penalty: float = 16.0
+    """Further cost per metre behind the car (within ``rear_radius``) outside
+    ``blind_band``, where those cells also lie behind the start pose (``plan``'s
+    ``blind_from``): never seen by the 180° laser (the window's 0 there cannot be told
+    from seen free) and without returns for the local layer now. A reversal so goes
+    straight back (through the band the car's own body sweeps) rather than cutting
+    across them, and these cells stop the route being pulled taut. 0: off."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
         non_negative(o, lethal_margin=self.lethal_margin, soft_weight=self.soft_weight)
         non_negative(o, rear_radius=self.rear_radius, rear_offset=self.rear_offset)
         non_negative(o, rear_penalty=self.rear_penalty, taut_margin=self.taut_margin)
+        non_negative(o, blind_band=self.blind_band, blind_penalty=self.blind_penalty)
         positive(o, soft_radius=self.soft_radius, escape_radius=self.escape_radius)
         positive(o, escape_weight=self.escape_weight)
         integer(o, "max_vertices", self.max_vertices, 2)
@@ -159,6 +173,7 @@ class RoutePlanner:
         clear: ArrayLike = (),
         heading: float | None = None,
         occupied: NDArray[np.bool_] | None = None,
+        blind_from: tuple[float, float, float] | None = None,
     ) -> Route:
         """Plan a route from ``start`` to ``goal`` on one map window.
 
@@ -170,6 +185,9 @@ class RoutePlanner:
                 ``rear_penalty``); ``None``: no such cost.
             occupied: The window's obstacle cells if already computed
                 (:meth:`occupied` with ``clear``); then ``clear`` is not used.
+            blind_from: A pose (x, y, θ) [m, rad] (the episode's start) behind whose
+                scanner line the laser has never looked: there, with ``heading``, the
+                cells behind the car off its axis cost ``blind_penalty`` more.
             clear: ``(n, 3)`` discs (x, y, radius) [m] whose cells are not obstacles
                 (moving tracks).
 
@@ -190,8 +208,9 @@ class RoutePlanner:
             self.soft_radius,
             cfg.soft_weight,
         )
-        if heading is not None and cfg.rear_penalty > 0 and cfg.rear_radius > 0:
-            self._add_rear_cost(cost, start, heading)
+        blind = None
+        if heading is not None and cfg.rear_radius > 0:
+            blind = self._add_rear_cost(cost, start, heading, blind_from)
         passable = np.isfinite(cost)
         if not inside:
             terminals = pf.border_sources(lat, goal, passable)
@@ -210,6 +229,8 @@ class RoutePlanner:
         # Pulled taut only where the straight links keep taut_margin beyond the impassable
         # zone: elsewhere the chain (which the soft cost kept off obstacles) stays as it is.
         taut_blocked = distance <= self.lethal_radius + cfg.taut_margin
+        if blind is not None:
+            taut_blocked |= blind
         pts = lat.centres(pf.shortcut(taut_blocked | ~passable, found.cells))
         if escaping:
             pts = np.vstack([start, pts])
@@ -246,21 +267,41 @@ class RoutePlanner:
         return pf.first_contact(occupied, lat, points, r, skip)
 
     def _add_rear_cost(
-        self, cost: NDArray[np.float64], start: tuple[float, float], heading: float
-    ) -> None:
-        """Add ``rear_penalty`` to the cells behind the car within ``rear_radius``."""
+        self,
+        cost: NDArray[np.float64],
+        start: tuple[float, float],
+        heading: float,
+        blind_from: tuple[float, float, float] | None,
+    ) -> NDArray[np.bool_] | None:
+        """Add the rear and blind-sector costs within ``rear_radius`` behind the car.
+
+        Returns the window's blind-sector cells (those given ``blind_penalty``), or
+        ``None`` when there are none.
+        """
         cfg = self.config
+        if cfg.rear_penalty <= 0 and (cfg.blind_penalty <= 0 or blind_from is None):
+            return None
         r = int(math.ceil(cfg.rear_radius / self.cell))
         sr, sc = int(start[1] // self.cell), int(start[0] // self.cell)
         r0, r1 = max(sr - r, 0), min(sr + r + 1, cost.shape[0])
         c0, c1 = max(sc - r, 0), min(sc + r + 1, cost.shape[1])
         if r0 >= r1 or c0 >= c1:
-            return
+            return None
         dy = (np.arange(r0, r1) + 0.5)[:, None] * self.cell - start[1]
         dx = (np.arange(c0, c1) + 0.5)[None, :] * self.cell - start[0]
-        behind = dx * math.cos(heading) + dy * math.sin(heading) < -cfg.rear_offset
-        near = dx * dx + dy * dy <= cfg.rear_radius**2
-        cost[r0:r1, c0:c1] += np.where(behind & near, cfg.rear_penalty, 0.0)
+        ct, st = math.cos(heading), math.sin(heading)
+        rear = (dx * ct + dy * st < -cfg.rear_offset) & (dx * dx + dy * dy <= cfg.rear_radius**2)
+        cost[r0:r1, c0:c1] += np.where(rear, cfg.rear_penalty, 0.0)
+        if cfg.blind_penalty <= 0 or blind_from is None:
+            return None
+        side = rear & (np.abs(dy * ct - dx * st) > cfg.blind_band)
+        bx, by, bt = blind_from  # behind the start pose's scanner line (never looked at)
+        ex, ey = dx + (start[0] - bx), dy + (start[1] - by)
+        side &= ex * math.cos(bt) + ey * math.sin(bt) < -cfg.rear_offset
+        cost[r0:r1, c0:c1] += np.where(side, cfg.blind_penalty, 0.0)
+        blind = np.zeros(cost.shape, dtype=bool)
+        blind[r0:r1, c0:c1] = side
+        return blind
 
     def _near_goal(
         self, lat: pf.Lattice, passable: NDArray[np.bool_], goal: tuple[float, float]

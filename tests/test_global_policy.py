@@ -273,7 +273,7 @@ class FixedScenario:
         return self.layout
 
 
-def drive(scenario, seed=0, steps=1200, scenario_options=None):
+def drive(scenario, seed=0, steps=1200, scenario_options=None, config=None):
     env = gym.make(
         "CarNav-v0",
         scenario=scenario,
@@ -281,7 +281,10 @@ def drive(scenario, seed=0, steps=1200, scenario_options=None):
         max_episode_steps=steps,
         config=policy_env_config("potential-field-global"),
     )
-    policy = make_policy("potential-field-global", env.unwrapped.config)
+    if config is None:
+        policy = make_policy("potential-field-global", env.unwrapped.config)
+    else:
+        policy = GlobalPotentialFieldPolicy(env.unwrapped.config, config)
     obs, info = env.reset(seed=seed)
     layout, veh = env.unwrapped.layout, env.unwrapped.config.vehicle
     clearance = StaticClearance()
@@ -312,12 +315,6 @@ def test_each_trap_kind_is_solved(kind, seed):
     assert info["goal_reached"] and not info["collision"] and clear > 0.0
 
 
-@pytest.mark.xfail(
-    reason="the car starts facing the dead end: the 180-degree laser never saw the walls "
-    "behind it, unknown cells are free, so the route cuts diagonally through the unseen "
-    "corridor wall and the car reverses into it",
-    strict=False,
-)
 def test_the_car_reverses_out_of_a_dead_end():
     # The car faces the closed end of a corridor 2.6 m wide (less than its turning
     # circle); the target lies behind it.
@@ -326,10 +323,26 @@ def test_the_car_reverses_out_of_a_dead_end():
         box_polygon(3.5, -1.5, 9.0, 0.4),
         box_polygon(8.2, 0.0, 0.4, 3.4),
     )
+    # The laser never saw the corridor's walls behind the car (the map reads them 0, as
+    # free): the blind-sector cost keeps the reversal straight until it is out.
     layout = Layout(np.zeros((0, 3)), walls, (4.0, 0.0, 0.0), (-8.0, 4.0), (-16, -10, 12, 10), True)
     info, clear, speeds, _ = drive(FixedScenario(layout), steps=900)
-    assert info["goal_reached"] and not info["collision"]
+    assert info["goal_reached"] and not info["collision"] and clear > 0.0
     assert speeds.min() < -0.5  # it backed out
+
+
+def test_without_the_blind_sector_cost_the_reversal_cuts_the_unseen_wall():
+    # The same dead end with blind_penalty = 0: the route is pulled taut through the
+    # corridor wall the laser never saw, and the car reverses into it.
+    walls = (
+        box_polygon(3.5, 1.5, 9.0, 0.4),
+        box_polygon(3.5, -1.5, 9.0, 0.4),
+        box_polygon(8.2, 0.0, 0.4, 3.4),
+    )
+    layout = Layout(np.zeros((0, 3)), walls, (4.0, 0.0, 0.0), (-8.0, 4.0), (-16, -10, 12, 10), True)
+    off = GlobalPolicyConfig(planner=RoutePlannerConfig(blind_penalty=0.0))
+    info, _, _, _ = drive(FixedScenario(layout), steps=900, config=off)
+    assert info["collision"] and not info["goal_reached"]
 
 
 def test_an_enclosed_target_in_the_env_stops_the_car():
