@@ -12,13 +12,9 @@ forward/backward decision (Eqn 17) reverses towards it.
 **Observation.** Besides ``grid``, ``state``, ``scan`` and ``obstacles`` the policy reads
 the two keys of the env's map option (``CarNavConfig(map=MapObservationConfig())``, set by
 :func:`controllers.registry.policy_env_config`; the hardware adapter builds the same
-observation), and raises an error naming that option when they are missing:
-
-* ``map``: uint8 ``(1, M, M)``, a world-aligned window of the global grid's bytes
-  ``round(255·P)`` (``seen`` normalisation, 0 where never seen), row = +y (north),
-  column = +x (east), one grid cell per pixel, its lower-left corner on the grid's lattice;
-* ``map_pose``: float32 ``(3,)``, the estimated car pose (x, y, θ) relative to that
-  corner [m, rad].
+observation), and raises an error naming that option when they are missing: ``map``, a
+world-aligned uint8 window of the global grid (0 where never seen *or* seen free), and
+``map_pose``, the estimated pose (x, y, θ) in it (:mod:`carnav_env.observation`).
 
 The goal comes from ``state`` (body frame). Successive windows differ by whole cells; the
 policy follows the shift from the jump of ``map_pose`` (the car moves far less than half
@@ -35,10 +31,10 @@ left. Between replans a decision costs a projection onto the route and one local
 obstacle cell): the car brakes to a stop at ``a_max`` with the steering held, reports it in
 ``last_diagnostics`` and replans every ``replan_period``, since the map may open up.
 
-**State** (SB3's ``state``): float64 ``(n, len(MEMORY_FIELDS) + 2·max_vertices)``: the
-local layer's memory (:data:`controllers.reference.MEMORY_FIELDS`), then
-:data:`ROUTE_FIELDS`, then the route's vertices (x0, y0, x1, y1, …) in the current map
-window's frame.
+**State** (SB3's ``state``): float64 ``(n, width)``: the local layer's memory
+(:data:`controllers.reference.MEMORY_FIELDS`), :data:`ROUTE_FIELDS` (the start pose among
+them, for the planner's blind sector), then the route's vertices (x0, y0, x1, y1, …), all
+in the current map window's frame.
 
 **Diagnostics.** The local layer's dict (:mod:`controllers.base`) plus ``route`` (``(k, 2)``
 body-frame vertices, empty without a route), ``lookahead`` (body-frame point or ``None``),
@@ -493,9 +489,8 @@ class GlobalPotentialFieldPolicy:
                 pts -= shift
                 mem[_R["plan_goal_x"]] -= shift[0]
                 mem[_R["plan_goal_y"]] -= shift[1]
-                mem[_R["start_x"]] -= shift[0]
-                mem[_R["start_y"]] -= shift[1]
-        else:  # the first decision: the start pose, behind which the laser never looked
+                mem[_R["start_x"] : _R["start_y"] + 1] -= shift
+        else:  # the first decision: the start pose (the laser never looked behind it)
             mem[_R["start_x"] : _R["start_heading"] + 1] = pose
         mem[_R["last_map_x"]], mem[_R["last_map_y"]] = pose[0], pose[1]
         mem[_R["plan_age"]] += dt
@@ -517,9 +512,7 @@ class GlobalPotentialFieldPolicy:
         reason = self._replan_reason(mem, occupied, pose, goal)
         if reason is not None:
             start = tuple(mem[_R["start_x"] : _R["start_heading"] + 1])
-            route = self.planner.plan(
-                window, tuple(pose[:2]), goal, (), pose[2], occupied, blind_from=start
-            )
+            route = self.planner.plan(window, tuple(pose[:2]), goal, (), pose[2], occupied, start)
             k = len(route.points)
             mem[_PTS:] = 0.0
             mem[_PTS : _PTS + 2 * k] = route.points.reshape(-1)

@@ -134,6 +134,35 @@ def test_the_route_never_enters_an_inflated_cell(seed):
     assert min_centre_distance(route.points, occ) > planner.contact_radius
 
 
+def test_behind_the_start_pose_the_route_keeps_out_of_the_blind_sector():
+    # Nothing seen (all 0) and the target behind-left: pulled taut, the route cuts
+    # diagonally through the never-seen cells behind the car; with the start pose as
+    # blind_from it crosses none of them off the band straight behind the car.
+    planner = RoutePlanner(RoutePlannerConfig(), CFG.vehicle, CELL, 128)
+    win = np.zeros((M, M), dtype=np.uint8)
+    start, goal = (32.2, 32.2), (20.2, 36.2)
+    slack = 0.5 * math.sqrt(2) * CELL  # where the cell chain steps out of a region
+
+    def in_blind_sector(route):
+        pts = route.points
+        t = np.linspace(0.0, 1.0, 41)[None, :, None]
+        samples = (pts[:-1, None] + t * (pts[1:] - pts[:-1])[:, None]).reshape(-1, 2)
+        dx, dy = (samples - start).T
+        behind = dx < -(planner.config.rear_offset + slack)
+        off_band = np.abs(dy) > planner.config.blind_band + slack
+        near = np.hypot(dx, dy) < planner.config.rear_radius - slack
+        return int(np.sum(behind & off_band & near))
+
+    free = planner.plan(win, start, goal, heading=0.0)
+    blind = planner.plan(win, start, goal, heading=0.0, blind_from=(*start, 0.0))
+    assert free.status == blind.status == 0
+    assert in_blind_sector(free) > 0 and in_blind_sector(blind) == 0
+    assert np.allclose(blind.points[-1], goal)
+    # The start pose far behind the car (it drove forward from there): no blind cost.
+    ahead = planner.plan(win, start, goal, heading=0.0, blind_from=(start[0] - 8, start[1], 0.0))
+    np.testing.assert_allclose(ahead.points, free.points)
+
+
 def test_a_new_wall_across_the_route_is_replanned_around_at_once():
     policy = GlobalPotentialFieldPolicy(CFG)
     win = np.zeros((M, M), dtype=np.uint8)
