@@ -113,8 +113,8 @@ def test_evaluate_reports_each_policy_with_and_without_the_shield(tmp_path, caps
     from benchmarks.cli import main
 
     args = ["evaluate", "--policy", "pf=potential-field", "--paper-scenarios", "paper"]
-    args += ["--difficulties", "--dynamic-layouts", "0", "--no-plots", "--no-progress"]
-    args += ["--shield", "both", "--out", str(tmp_path)]
+    args += ["--difficulties", "--dynamic-layouts", "0", "--trap-layouts", "0"]
+    args += ["--no-plots", "--no-progress", "--shield", "both", "--out", str(tmp_path)]
     assert main(args) == 0
     csv = (tmp_path / "episodes.csv").read_text().splitlines()
     labels = sorted(line.split(",")[0] for line in csv[1:])
