@@ -134,6 +134,35 @@ def test_the_route_never_enters_an_inflated_cell(seed):
     assert min_centre_distance(route.points, occ) > planner.contact_radius
 
 
+def test_behind_the_start_pose_the_route_keeps_out_of_the_blind_sector():
+    # Nothing seen (all 0) and the target behind-left: pulled taut, the route cuts
+    # diagonally through the never-seen cells behind the car; with the start pose as
+    # blind_from it crosses none of them off the band straight behind the car.
+    planner = RoutePlanner(RoutePlannerConfig(), CFG.vehicle, CELL, 128)
+    win = np.zeros((M, M), dtype=np.uint8)
+    start, goal = (32.2, 32.2), (20.2, 36.2)
+    slack = 0.5 * math.sqrt(2) * CELL  # where the cell chain steps out of a region
+
+    def in_blind_sector(route):
+        pts = route.points
+        t = np.linspace(0.0, 1.0, 41)[None, :, None]
+        samples = (pts[:-1, None] + t * (pts[1:] - pts[:-1])[:, None]).reshape(-1, 2)
+        dx, dy = (samples - start).T
+        behind = dx < -(planner.config.rear_offset + slack)
+        off_band = np.abs(dy) > planner.config.blind_band + slack
+        near = np.hypot(dx, dy) < planner.config.rear_radius - slack
+        return int(np.sum(behind & off_band & near))
+
+    free = planner.plan(win, start, goal, heading=0.0)
+    blind = planner.plan(win, start, goal, heading=0.0, blind_from=(*start, 0.0))
+    assert free.status == blind.status == 0
+    assert in_blind_sector(free) > 0 and in_blind_sector(blind) == 0
+    assert np.allclose(blind.points[-1], goal)
+    # The start pose far behind the car (it drove forward from there): no blind cost.
+    ahead = planner.plan(win, start, goal, heading=0.0, blind_from=(start[0] - 8, start[1], 0.0))
+    np.testing.assert_allclose(ahead.points, free.points)
+
+
 def test_a_new_wall_across_the_route_is_replanned_around_at_once():
     policy = GlobalPotentialFieldPolicy(CFG)
     win = np.zeros((M, M), dtype=np.uint8)
@@ -273,7 +302,7 @@ class FixedScenario:
         return self.layout
 
 
-def drive(scenario, seed=0, steps=1200, scenario_options=None):
+def drive(scenario, seed=0, steps=1200, scenario_options=None, config=None):
     env = gym.make(
         "CarNav-v0",
         scenario=scenario,
@@ -281,7 +310,10 @@ def drive(scenario, seed=0, steps=1200, scenario_options=None):
         max_episode_steps=steps,
         config=policy_env_config("potential-field-global"),
     )
-    policy = make_policy("potential-field-global", env.unwrapped.config)
+    if config is None:
+        policy = make_policy("potential-field-global", env.unwrapped.config)
+    else:
+        policy = GlobalPotentialFieldPolicy(env.unwrapped.config, config)
     obs, info = env.reset(seed=seed)
     layout, veh = env.unwrapped.layout, env.unwrapped.config.vehicle
     clearance = StaticClearance()
@@ -312,12 +344,6 @@ def test_each_trap_kind_is_solved(kind, seed):
     assert info["goal_reached"] and not info["collision"] and clear > 0.0
 
 
-@pytest.mark.xfail(
-    reason="the car starts facing the dead end: the 180-degree laser never saw the walls "
-    "behind it, unknown cells are free, so the route cuts diagonally through the unseen "
-    "corridor wall and the car reverses into it",
-    strict=False,
-)
 def test_the_car_reverses_out_of_a_dead_end():
     # The car faces the closed end of a corridor 2.6 m wide (less than its turning
     # circle); the target lies behind it.
@@ -326,10 +352,26 @@ def test_the_car_reverses_out_of_a_dead_end():
         box_polygon(3.5, -1.5, 9.0, 0.4),
         box_polygon(8.2, 0.0, 0.4, 3.4),
     )
+    # The laser never saw the corridor's walls behind the car (the map reads them 0, as
+    # free): the blind-sector cost keeps the reversal straight until it is out.
     layout = Layout(np.zeros((0, 3)), walls, (4.0, 0.0, 0.0), (-8.0, 4.0), (-16, -10, 12, 10), True)
     info, clear, speeds, _ = drive(FixedScenario(layout), steps=900)
-    assert info["goal_reached"] and not info["collision"]
+    assert info["goal_reached"] and not info["collision"] and clear > 0.0
     assert speeds.min() < -0.5  # it backed out
+
+
+def test_without_the_blind_sector_cost_the_reversal_cuts_the_unseen_wall():
+    # The same dead end with blind_penalty = 0: the route is pulled taut through the
+    # corridor wall the laser never saw, and the car reverses into it.
+    walls = (
+        box_polygon(3.5, 1.5, 9.0, 0.4),
+        box_polygon(3.5, -1.5, 9.0, 0.4),
+        box_polygon(8.2, 0.0, 0.4, 3.4),
+    )
+    layout = Layout(np.zeros((0, 3)), walls, (4.0, 0.0, 0.0), (-8.0, 4.0), (-16, -10, 12, 10), True)
+    off = GlobalPolicyConfig(planner=RoutePlannerConfig(blind_penalty=0.0))
+    info, _, _, _ = drive(FixedScenario(layout), steps=900, config=off)
+    assert info["collision"] and not info["goal_reached"]
 
 
 def test_an_enclosed_target_in_the_env_stops_the_car():
