@@ -36,7 +36,6 @@ seed), the format version and the package versions.
 from __future__ import annotations
 
 import json
-import math
 import platform
 import tempfile
 from collections.abc import Sequence
@@ -52,6 +51,7 @@ import carnav_env
 from carnav_env.config import CarNavConfig, from_dict
 from carnav_env.validate import check, in_range, integer
 from controllers.registry import make_policy
+from controllers.rl_config import json_default
 
 FORMAT_VERSION = 1
 """Version of the ``.npz`` layout described in the module docstring."""
@@ -200,7 +200,7 @@ class Demonstrations:
         np.savez_compressed(p, **arrays)
         meta = {"format_version": FORMAT_VERSION, "rows": len(self), **self.meta}
         meta["episodes"] = self.n_episodes
-        dataset_sidecar(p).write_text(json.dumps(meta, indent=2, default=_json_default))
+        dataset_sidecar(p).write_text(json.dumps(meta, indent=2, default=json_default))
         return p
 
     @staticmethod
@@ -427,16 +427,6 @@ def _versions() -> dict[str, str]:
         "gymnasium": gym.__version__,
         "carnav": carnav_env.__version__,
     }
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, tuple):
-        return list(value)
-    raise TypeError(f"not JSON serialisable: {value!r}")
 
 
 __all__ = [

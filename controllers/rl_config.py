@@ -160,4 +160,28 @@ def sidecar_path(model_path: str | Path) -> Path:
     return p.with_suffix(".json")
 
 
-__all__ = ["ALGORITHM_NAMES", "Algo", "AgentConfig", "observation_keys", "sidecar_path"]
+def json_default(value: Any) -> Any:
+    """``json.dumps(default=...)`` for the sidecars: numpy scalars, tuples, non-finite floats.
+
+    Raises:
+        TypeError: for anything else.
+    """
+    import numpy as np
+
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, tuple):
+        return list(value)
+    raise TypeError(f"not JSON serialisable: {value!r}")
+
+
+__all__ = [
+    "ALGORITHM_NAMES",
+    "Algo",
+    "AgentConfig",
+    "json_default",
+    "observation_keys",
+    "sidecar_path",
+]

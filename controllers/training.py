@@ -39,7 +39,7 @@ from carnav_env.scenarios import SCENARIOS
 from carnav_env.validate import check, integer, non_negative
 from controllers.curriculum import CurriculumLevel, CurriculumScenario, CurriculumSchedule
 from controllers.imitation_config import FineTuneConfig
-from controllers.rl_config import AgentConfig, sidecar_path
+from controllers.rl_config import AgentConfig, json_default, sidecar_path
 
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -289,19 +289,9 @@ def train(
         from controllers.finetune import finetune_summary
 
         metadata["finetune_summary"] = finetune_summary(guards)
-    sidecar_path(model_path).write_text(json.dumps(metadata, indent=2, default=_json_default))
+    sidecar_path(model_path).write_text(json.dumps(metadata, indent=2, default=json_default))
     venv.close()
     return TrainResult(model, run_dir, model_path, metadata)
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, tuple):
-        return list(value)
-    raise TypeError(f"not JSON serialisable: {value!r}")
 
 
 __all__ = [
