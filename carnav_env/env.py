@@ -218,6 +218,8 @@ class CarNavEnv(gym.Env):
         cfg = self.config
         veh = cfg.vehicle
         u1, steer_rate = decode_action(action, veh)
+        if self._mission is not None:  # the active leg's speed limit
+            u1 = self._mission.limit_speed(u1)
         if self._max_dv is not None:
             u1 = min(max(u1, self._speed - self._max_dv), self._speed + self._max_dv)
 

@@ -386,6 +386,8 @@ class RealTimeAdapter:
 
         if state == SafetyState.ACTIVE and drive is not None:
             u1, phidot = drive
+            if self.progress is not None:  # the active leg's speed limit
+                u1 = self.progress.limit_speed(u1)
             cap = self.config.safety.degraded_speed if health.gnss_degraded else None
             cmd = self.conditioner.condition(
                 self.cmd.steer + phidot * self.dt, u1, self.cmd, self.dt, cap

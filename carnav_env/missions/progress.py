@@ -80,6 +80,16 @@ class MissionProgress:
         """The active waypoint's acceptance radius [m]."""
         return self.radii[min(self.index, self.n - 1)]
 
+    @property
+    def speed_limit(self) -> float:
+        """Speed limit of the leg to the active waypoint [m/s] (``inf`` for none)."""
+        return float(self.mission.speed_limits[min(self.index, self.n - 1)])
+
+    def limit_speed(self, u1: float) -> float:
+        """``u1`` clipped to ±:attr:`speed_limit` (forwards and in reverse) [m/s]."""
+        lim = self.speed_limit
+        return min(max(u1, -lim), lim)
+
     def update(self, x: float, y: float, t: float = 0.0) -> bool:
         """Advance past the active waypoint if (x, y) lies within its acceptance radius.
 

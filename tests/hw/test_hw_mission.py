@@ -110,6 +110,16 @@ def test_emulated_mission_completes_on_the_env_track(tmp_path, name):
     np.testing.assert_allclose(again.lat, [p.latitude for p in pts], atol=1e-9)
 
 
+def test_a_leg_speed_limit_caps_the_vehicle_speed_command():
+    m = Mission.from_xy(ORIGIN, [(25.0, 0.0), (45.0, 15.0)], start_xy=(0.0, 0.0), speed_limit=0.8)
+    layout = MissionScenario(m, clutter=None).sample(np.random.default_rng(0))
+    with emulated(m, layout) as (adapter, veh):
+        res = run_lockstep(adapter, veh, layout.time_limit)
+        speeds = np.abs([r.command.speed for r in adapter.records])
+    assert res.reached and adapter.progress.complete
+    assert speeds.max() <= 0.8 + 1e-12 and speeds.max() >= 0.79
+
+
 class Straight:
     """Full speed, wheels straight: out through the fence."""
 

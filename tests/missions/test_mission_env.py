@@ -74,6 +74,21 @@ def test_potential_field_visits_the_waypoints_in_order_and_completes():
     assert last["distance_left"] == 0.0
 
 
+def test_a_leg_speed_limit_caps_the_speed_command():
+    free = small_mission()
+    slow = small_mission(speed_limit=0.8)
+    speeds = {}
+    for name, m in (("free", free), ("slow", slow)):
+        env = make_env(m)
+        policy = make_policy("potential-field", env.unwrapped.config)
+        _, infos, _, _, term, _ = drive(env, policy)
+        assert term and infos[-1]["mission_complete"]
+        speeds[name] = np.abs([i["speed"] for i in infos])
+    assert speeds["free"].max() > 1.5  # the planner drives faster where it may
+    assert speeds["slow"].max() <= 0.8 + 1e-12
+    assert speeds["slow"].max() >= 0.79  # the limit is reached, not a stop
+
+
 def test_observation_goal_is_the_active_waypoint():
     m = small_mission()
     env = make_env(m)
