@@ -30,6 +30,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "benchmarks.speed.codec",
     "benchmarks.speed.missions",
     "benchmarks.speed.peers",
+    "benchmarks.speed.planning_methods",
 )
 """Modules whose ``bench(quick)`` rows ``carnav bench`` prints, in order."""
 

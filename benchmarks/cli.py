@@ -55,6 +55,9 @@ EXTRAS: dict[str, str] = {
     "pynmea2": "hw",
     "nidaqmx": "hw",
     "irsim": "peers",
+    "skfmm": "planning-peers",
+    "ompl": "planning-peers",
+    "rsplan": "planning-peers",
 }
 """Top-level module → the optional extra of ``pyproject.toml`` that installs it."""
 
