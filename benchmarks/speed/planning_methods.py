@@ -23,7 +23,8 @@ The same queries (:mod:`benchmarks.speed.planning_queries`: inflated ground trut
   ``dijkstra`` route (headings: the start's, the legs' bisectors, the last leg's); it
   succeeds when no curve enters an impassable cell. Its time includes the route's.
 
-Per query: time, success (a collision-free path when ``dijkstra`` finds one), length
+Per query: time, success (a path, none of whose samples lies in an impassable cell, when
+``dijkstra`` finds one; "found" counts paths returned at all), length
 relative to ``dijkstra``'s, and for the heading paths the number of cusps (reversals)
 and whether the curvature stays within the turning radius (measured on the samples, not
 taken from the library). For ``fmm``: the field solve's time and the field's relative
@@ -59,7 +60,10 @@ LIBRARIES: dict[str, tuple[str, str]] = {
 """Method → (import name, package) of the optional library it needs."""
 
 SAMPLE_STEP = 0.05
-"""Arc length between the samples of a heading path (collision and curvature checks) [m]."""
+"""Arc length between the samples of an ``rsplan`` path (collision and curvature checks) [m]."""
+
+OMPL_CHECK_STEP = 0.01
+"""Arc length between the samples of an OMPL path for the checks [m] (taken after timing)."""
 
 OMPL_TIME_LIMIT = 1.0
 """Longest OMPL solve per query [s] (a failure beyond it)."""
@@ -250,7 +254,10 @@ _OMPL_SEEDED = False
 def plan_ompl(
     q: PlanningQuery, radius: float, goal_heading: float, time_limit: float = OMPL_TIME_LIMIT
 ) -> PlanResult:
-    """The ``ompl-rs`` path (see the module docstring), sampled every :data:`SAMPLE_STEP`."""
+    """The ``ompl-rs`` path (see the module docstring), sampled every :data:`OMPL_CHECK_STEP`.
+
+    Its validity checker looks at states a quarter cell apart along each motion.
+    """
     global _OMPL_SEEDED
     from ompl import base as ob
     from ompl import geometric as og
@@ -279,7 +286,7 @@ def plan_ompl(
 
     ss.setStateValidityChecker(valid)
     ss.getSpaceInformation().setStateValidityCheckingResolution(
-        0.5 * q.cell / space.getMaximumExtent()
+        0.25 * q.cell / space.getMaximumExtent()
     )
     start, goal = space.allocState(), space.allocState()
     start.setX(q.start[0])
@@ -294,9 +301,11 @@ def plan_ompl(
         return _fail(time.perf_counter() - t0)
     ss.simplifySolution()
     path = ss.getSolutionPath()
-    path.interpolate(max(2, math.ceil(path.length() / SAMPLE_STEP) + 1))
-    xyt = np.array([(s.getX(), s.getY(), s.getYaw()) for s in path.getStates()])
     seconds = time.perf_counter() - t0
+    # Sampled finely (after the clock): a short reversal inside a coarser sample step
+    # would read as a sharp turn and hide a cusp.
+    path.interpolate(max(2, math.ceil(path.length() / OMPL_CHECK_STEP) + 1))
+    xyt = np.array([(s.getX(), s.getY(), s.getYaw()) for s in path.getStates()])
     return PlanResult(xyt[:, :2], seconds, xyt[:, 2])
 
 
@@ -372,7 +381,10 @@ class Outcome(NamedTuple):
     """One method on one query, measured."""
 
     seconds: float
+    found: bool
+    """A path was returned."""
     success: bool
+    """A path was returned and none of its samples lies in an impassable cell."""
     length_ratio: float
     """Path length / the ``dijkstra`` route's (NaN without a path)."""
     cusps: int
@@ -384,14 +396,14 @@ class Outcome(NamedTuple):
 def measure(q: PlanningQuery, result: PlanResult, reference: float, radius: float) -> Outcome:
     """Score ``result`` against the ``dijkstra`` route's length ``reference``."""
     if not result.found:
-        return Outcome(result.seconds, False, math.nan, -1, True)
+        return Outcome(result.seconds, False, False, math.nan, -1, True)
     ok = collision_free(q, result.points)
     ratio = pf.path_length(result.points) / reference if reference > 0 else 1.0
     cusps, radius_ok = -1, True
     if result.headings is not None:
         cusps, kappa = cusps_and_curvature(result.points, result.headings)
         radius_ok = kappa <= (1.0 + CURVATURE_TOLERANCE) / radius
-    return Outcome(result.seconds, ok, ratio, cusps, radius_ok)
+    return Outcome(result.seconds, True, ok, ratio, cusps, radius_ok)
 
 
 def field_difference(dijkstra: NDArray, fmm: NDArray, cell: float) -> NDArray[np.float64]:
@@ -479,6 +491,7 @@ def summary_rows(s: MethodSummary) -> list[tuple[str, float, str]]:
         (f"{name} time median", _pct(ms, 50), "ms"),
         (f"{name} time p99", _pct(ms, 99), "ms"),
         (f"{name} success ({s.queries} queries)", 100.0 * len(ok) / max(s.queries, 1), "%"),
+        (f"{name} found", 100.0 * sum(o.found for o in s.outcomes) / max(s.queries, 1), "%"),
         (f"{name} length / dijkstra median", _pct([o.length_ratio for o in ok], 50), "x"),
         (f"{name} length / dijkstra max", _pct([o.length_ratio for o in ok], 100), "x"),
     ]
@@ -550,7 +563,7 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
 def markdown_table(collected: Sequence[tuple[str, list[MethodSummary], dict]]) -> str:
     """The comparison as a markdown table (docs/ALGORITHMS.md §6.7)."""
     head = (
-        "| queries | method | time median / p99 [ms] | success | length / Dijkstra "
+        "| queries | method | time median / p99 [ms] | success (found) | length / Dijkstra "
         "median (max) | cusps median (max) | within R |\n|---|---|---|---|---|---|---|"
     )
     lines = [head]
@@ -561,6 +574,7 @@ def markdown_table(collected: Sequence[tuple[str, list[MethodSummary], dict]]) -
                 continue
             ms = [1e3 * o.seconds for o in s.outcomes]
             ok = [o for o in s.outcomes if o.success]
+            found = sum(o.found for o in s.outcomes)
             ratios = [o.length_ratio for o in ok]
             heading = s.method in ("ompl-rs", "rsplan-route")
             cusps = [o.cusps for o in ok]
@@ -568,7 +582,7 @@ def markdown_table(collected: Sequence[tuple[str, list[MethodSummary], dict]]) -
             within = f"{sum(o.radius_ok for o in ok)}/{len(ok)}" if heading else "–"
             lines.append(
                 f"| {source} ({s.queries}) | {s.method} | {_pct(ms, 50):.2f} / "
-                f"{_pct(ms, 99):.2f} | {len(ok)}/{s.queries} | {_pct(ratios, 50):.3f} "
+                f"{_pct(ms, 99):.2f} | {len(ok)}/{s.queries} ({found}) | {_pct(ratios, 50):.3f} "
                 f"({_pct(ratios, 100):.3f}) | {cusp_cell} | {within} |"
             )
     return "\n".join(lines)
