@@ -28,7 +28,7 @@ Per query: time, success (a path, none of whose samples lies in an impassable ce
 relative to ``dijkstra``'s, and for the heading paths the number of cusps (reversals)
 and whether the curvature stays within the turning radius (measured on the samples, not
 taken from the library). For ``fmm``: the field solve's time and the field's relative
-difference from the Dijkstra navigation function. A method whose library is missing
+difference from the Dijkstra navigation function (both from the goal cell's centre). A method whose library is missing
 gives one row saying so. ``python -m benchmarks.speed.planning_methods`` prints the
 markdown table of docs/ALGORITHMS.md §6.7.
 """
@@ -407,8 +407,12 @@ def measure(q: PlanningQuery, result: PlanResult, reference: float, radius: floa
 
 
 def field_difference(dijkstra: NDArray, fmm: NDArray, cell: float) -> NDArray[np.float64]:
-    """``(D − T) / T`` on the cells both fields reach, more than 4 cells from the goal."""
-    both = np.isfinite(dijkstra) & np.isfinite(fmm) & (fmm > 4 * cell)
+    """``(D − T) / T`` on the cells both fields reach, more than 10 cells from the source.
+
+    Both fields must start from the same point (the goal cell's centre). Nearer, FMM's
+    own error at the point source (up to ⅓ cell) dominates the ratio.
+    """
+    both = np.isfinite(dijkstra) & np.isfinite(fmm) & (fmm > 10 * cell)
     return (dijkstra[both] - fmm[both]) / fmm[both]
 
 
@@ -453,7 +457,10 @@ def run_methods(
             res = f[0][0]._replace(seconds=statistics.median(r[0].seconds for r in f))
             out["fmm"].append(measure(q, res, ref, radius))
             extras["field_ms"].append(1e3 * statistics.median(r[1] for r in f))
-            extras["difference"].extend(field_difference(nav, f[0][2], q.cell).tolist())
+            # Compared from the same source: Dijkstra's runs from the goal cell's centre.
+            centre = q.lattice.centres([q.lattice.cell_of(*q.goal)])[0]
+            same = fmm_field(q._replace(goal=(float(centre[0]), float(centre[1]))))
+            extras["difference"].extend(field_difference(nav, same, q.cell).tolist())
         d = np.diff(route.points[-2:], axis=0)[0]
         if skipped["ompl-rs"] is None:
             res = plan_ompl(q, radius, math.atan2(d[1], d[0]))
