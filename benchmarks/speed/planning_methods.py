@@ -28,9 +28,10 @@ Per query: time, success (a path, none of whose samples lies in an impassable ce
 relative to ``dijkstra``'s, and for the heading paths the number of cusps (reversals)
 and whether the curvature stays within the turning radius (measured on the samples, not
 taken from the library). For ``fmm``: the field solve's time and the field's relative
-difference from the Dijkstra navigation function (both from the goal cell's centre). A method whose library is missing
-gives one row saying so. ``python -m benchmarks.speed.planning_methods`` prints the
-markdown table of docs/ALGORITHMS.md §6.7.
+difference from the Dijkstra navigation function (both from the goal cell's centre). A
+method whose library is missing gives one row saying so.
+``python -m benchmarks.speed.planning_methods`` prints the markdown table of
+docs/ALGORITHMS.md §6.7.
 """
 
 from __future__ import annotations
