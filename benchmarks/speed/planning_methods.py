@@ -499,6 +499,10 @@ def summary_rows(s: MethodSummary) -> list[tuple[str, float, str]]:
         (f"{name} time median", _pct(ms, 50), "ms"),
         (f"{name} time p99", _pct(ms, 99), "ms"),
         (f"{name} success ({s.queries} queries)", 100.0 * len(ok) / max(s.queries, 1), "%"),
+    ]
+    if s.method == "dijkstra":  # the reference: always found, length ratio 1
+        return rows
+    rows += [
         (f"{name} found", 100.0 * sum(o.found for o in s.outcomes) / max(s.queries, 1), "%"),
         (f"{name} length / dijkstra median", _pct([o.length_ratio for o in ok], 50), "x"),
         (f"{name} length / dijkstra max", _pct([o.length_ratio for o in ok], 100), "x"),
