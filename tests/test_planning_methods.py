@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from benchmarks.speed import planning_methods as pm
-from benchmarks.speed.planning_queries import PlanningQuery
+from benchmarks.speed.planning_queries import PlanningQuery, sensor_queries
 from carnav_env import pathfinding as pf
 
 H = 0.5  # cell [m]
@@ -118,3 +118,32 @@ def test_a_method_whose_library_is_missing_gives_one_skip_row(monkeypatch):
     assert math.isnan(rows[0][1])
     assert pm.fmm_rows("test", extras) == []
     assert [o.success for o in by_method["dijkstra"].outcomes] == [True]
+
+
+def test_on_ground_truth_layouts_astar_is_as_short_as_the_dijkstra_navigation_function():
+    from benchmarks.speed.planning_queries import ground_truth_queries
+
+    queries = ground_truth_queries("trap", (0.5,), range(2), 0.4)
+    queries += ground_truth_queries("random", (1.0,), range(2), 0.4)
+    assert len(queries) == 4  # every endpoint lies in a passable cell
+    for q in queries:
+        (sr, sc), (gr, gc) = q.lattice.cell_of(*q.start[:2]), q.lattice.cell_of(*q.goal)
+        cost = np.where(q.blocked, np.inf, 1.0)
+        value = pf.navigation_function(cost, [[gr, gc, 0.0]], q.cell).distance[sr, sc]
+        found = pf.astar(
+            cost, q.lattice, [(sr, sc, 0.0)], [(gr, gc, 0.0)], q.lattice.centres([(gr, gc)])[0]
+        )
+        assert math.isfinite(value)  # the trap family is solvable by construction
+        assert found.cost == pytest.approx(value, rel=1e-12)  # A* is optimal
+        route, _ = pm.plan_dijkstra(q)
+        assert pm.collision_free(q, route.points)
+        assert pf.path_length(route.points) <= value + 2 * q.cell  # taut ≤ lattice path
+
+
+def test_sensor_queries_are_the_policys_map_windows():
+    queries, left_out = sensor_queries([("paper", {}, 0)], every=20, max_steps=41)
+    assert len(queries) + left_out == 3
+    for q in queries:
+        assert q.blocked.shape == (128, 128) and q.cell == 0.5
+        assert q.endpoints_free()
+        assert pm.plan_dijkstra(q)[0].found
