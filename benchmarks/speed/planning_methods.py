@@ -19,6 +19,8 @@ The same queries (:mod:`benchmarks.speed.planning_queries`: inflated ground trut
   planner, a Python state-validity callable on the mask, first exact solution within the
   time limit, then ``simplifySolution``. The goal heading is the last leg's direction of
   the ``dijkstra`` route (Reeds–Shepp needs one).
+* ``ompl-rs-connect``: the same with OMPL's ``RRTConnect`` (bidirectional, the fastest
+  to a first solution of the planners tried here: LBKPIECE1, KPIECE1, RRTConnect).
 * ``rsplan-route``: ``rsplan`` Reeds–Shepp curves between consecutive vertices of the
   ``dijkstra`` route (headings: the start's, the legs' bisectors, the last leg's); it
   succeeds when no curve enters an impassable cell. Its time includes the route's.
@@ -50,12 +52,23 @@ from benchmarks.speed.planning_queries import PlanningQuery, ground_truth_querie
 from carnav_env import pathfinding as pf
 from carnav_env.config import VehicleParams
 
-METHODS: tuple[str, ...] = ("dijkstra", "astar", "fmm", "ompl-rs", "rsplan-route")
+METHODS: tuple[str, ...] = (
+    "dijkstra",
+    "astar",
+    "fmm",
+    "ompl-rs",
+    "ompl-rs-connect",
+    "rsplan-route",
+)
 """The compared methods, in table order."""
+
+HEADING_METHODS: frozenset[str] = frozenset({"ompl-rs", "ompl-rs-connect", "rsplan-route"})
+"""The methods whose paths carry headings (cusps and turning radius are measured)."""
 
 LIBRARIES: dict[str, tuple[str, str]] = {
     "fmm": ("skfmm", "scikit-fmm"),
     "ompl-rs": ("ompl", "ompl"),
+    "ompl-rs-connect": ("ompl", "ompl"),
     "rsplan-route": ("rsplan", "rsplan"),
 }
 """Method → (import name, package) of the optional library it needs."""
@@ -253,11 +266,17 @@ _OMPL_SEEDED = False
 
 
 def plan_ompl(
-    q: PlanningQuery, radius: float, goal_heading: float, time_limit: float = OMPL_TIME_LIMIT
+    q: PlanningQuery,
+    radius: float,
+    goal_heading: float,
+    time_limit: float = OMPL_TIME_LIMIT,
+    planner: str | None = None,
 ) -> PlanResult:
     """The ``ompl-rs`` path (see the module docstring), sampled every :data:`OMPL_CHECK_STEP`.
 
     Its validity checker looks at states a quarter cell apart along each motion.
+    ``planner``: a class name of ``ompl.geometric`` (e.g. ``"RRTConnect"``); ``None``:
+    ``SimpleSetup``'s default.
     """
     global _OMPL_SEEDED
     from ompl import base as ob
@@ -297,6 +316,8 @@ def plan_ompl(
     goal.setY(q.goal[1])
     goal.setYaw(goal_heading)
     ss.setStartAndGoalStates(start, goal, 0.25)
+    if planner is not None:
+        ss.setPlanner(getattr(og, planner)(ss.getSpaceInformation()))
     ss.solve(time_limit)
     if not ss.haveExactSolutionPath():
         return _fail(time.perf_counter() - t0)
@@ -463,9 +484,10 @@ def run_methods(
             same = fmm_field(q._replace(goal=(float(centre[0]), float(centre[1]))))
             extras["difference"].extend(field_difference(nav, same, q.cell).tolist())
         d = np.diff(route.points[-2:], axis=0)[0]
-        if skipped["ompl-rs"] is None:
-            res = plan_ompl(q, radius, math.atan2(d[1], d[0]))
-            out["ompl-rs"].append(measure(q, res, ref, radius))
+        for method, planner in (("ompl-rs", None), ("ompl-rs-connect", "RRTConnect")):
+            if skipped[method] is None:
+                res = plan_ompl(q, radius, math.atan2(d[1], d[0]), planner=planner)
+                out[method].append(measure(q, res, ref, radius))
         if skipped["rsplan-route"] is None:
             res = plan_rsplan_route(q, route, radius)
             out["rsplan-route"].append(measure(q, res, ref, radius))
@@ -507,7 +529,7 @@ def summary_rows(s: MethodSummary) -> list[tuple[str, float, str]]:
         (f"{name} length / dijkstra median", _pct([o.length_ratio for o in ok], 50), "x"),
         (f"{name} length / dijkstra max", _pct([o.length_ratio for o in ok], 100), "x"),
     ]
-    if s.method in ("ompl-rs", "rsplan-route"):
+    if s.method in HEADING_METHODS:
         cusps = [o.cusps for o in ok]
         rows += [
             (f"{name} cusps median", _pct(cusps, 50), "reversals"),
@@ -588,7 +610,7 @@ def markdown_table(collected: Sequence[tuple[str, list[MethodSummary], dict]]) -
             ok = [o for o in s.outcomes if o.success]
             found = sum(o.found for o in s.outcomes)
             ratios = [o.length_ratio for o in ok]
-            heading = s.method in ("ompl-rs", "rsplan-route")
+            heading = s.method in HEADING_METHODS
             cusps = [o.cusps for o in ok]
             cusp_cell = f"{_pct(cusps, 50):.0f} ({_pct(cusps, 100):.0f})" if heading else "–"
             within = f"{sum(o.radius_ok for o in ok)}/{len(ok)}" if heading else "–"
