@@ -117,6 +117,9 @@ def test_a_method_whose_library_is_missing_gives_one_skip_row(monkeypatch):
     )
     assert math.isnan(rows[0][1])
     assert pm.fmm_rows("test", extras) == []
+    assert "| test | fmm | skipped: scikit-fmm is not installed |" in pm.markdown_table(
+        [("test", summaries, extras)]
+    )
     assert [o.success for o in by_method["dijkstra"].outcomes] == [True]
 
 

@@ -25,13 +25,14 @@ The same queries (:mod:`benchmarks.speed.planning_queries`: inflated ground trut
   ``dijkstra`` route (headings: the start's, the legs' bisectors, the last leg's); it
   succeeds when no curve enters an impassable cell. Its time includes the route's.
 
-Per query: time, success (a path, none of whose samples lies in an impassable cell, when
-``dijkstra`` finds one; "found" counts paths returned at all), length
-relative to ``dijkstra``'s, and for the heading paths the number of cusps (reversals)
-and whether the curvature stays within the turning radius (measured on the samples, not
-taken from the library). For ``fmm``: the field solve's time and the field's relative
-difference from the Dijkstra navigation function (both from the goal cell's centre). A
-method whose library is missing gives one row saying so.
+Per query: time (wall, and processor time, which a loaded machine inflates less),
+success (a path, none of whose samples lies in an impassable cell, when ``dijkstra``
+finds one; "found" counts paths returned at all), length relative to ``dijkstra``'s, and
+for the heading paths the number of cusps (reversals) and whether the curvature stays
+within the turning radius (measured on the samples, not taken from the library). For
+``fmm``: the field solve's time and the field's relative difference from the Dijkstra
+navigation function (both from the goal cell's centre). A method whose library is
+missing gives one row saying so.
 ``python -m benchmarks.speed.planning_methods`` prints the markdown table of
 docs/ALGORITHMS.md §6.7.
 """
@@ -108,6 +109,8 @@ class PlanResult(NamedTuple):
     """Wall time of the solve [s]."""
     headings: NDArray[np.float64] | None = None
     """``(n,)`` heading of each point [rad] (heading paths only)."""
+    cpu_seconds: float = math.nan
+    """Processor time of the solve [s] (what a loaded machine's wall time inflates)."""
 
     @property
     def found(self) -> bool:
@@ -115,8 +118,22 @@ class PlanResult(NamedTuple):
         return len(self.points) > 1
 
 
-def _fail(seconds: float) -> PlanResult:
-    return PlanResult(np.zeros((0, 2)), seconds)
+class _Clock:
+    """Wall and processor time since it was made."""
+
+    def __init__(self) -> None:
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    def result(
+        self, points: NDArray[np.float64], headings: NDArray[np.float64] | None = None
+    ) -> PlanResult:
+        """A :class:`PlanResult` timed from the clock's start to now."""
+        wall, cpu = time.perf_counter() - self.wall, time.process_time() - self.cpu
+        return PlanResult(points, wall, headings, cpu)
+
+    def fail(self) -> PlanResult:
+        """An empty :class:`PlanResult` timed to now."""
+        return self.result(np.zeros((0, 2)))
 
 
 def _cells(q: PlanningQuery) -> tuple[tuple[int, int], tuple[int, int]]:
@@ -142,29 +159,27 @@ def route_points(q: PlanningQuery, taut: NDArray[np.int64]) -> NDArray[np.float6
 
 def plan_dijkstra(q: PlanningQuery) -> tuple[PlanResult, NDArray[np.float64]]:
     """The ``dijkstra`` route and the navigation function (cost-to-go [m]) it came from."""
-    t0 = time.perf_counter()
+    clock = _Clock()
     (sr, sc), (gr, gc) = _cells(q)
     cost = np.where(q.blocked, np.inf, 1.0)
     nav = pf.navigation_function(cost, [[gr, gc, 0.0]], q.cell)
     cells = pf.extract_path(nav, (sr, sc))
     if len(cells) == 0:
-        return _fail(time.perf_counter() - t0), nav.distance
-    pts = route_points(q, pf.shortcut(q.blocked, cells))
-    return PlanResult(pts, time.perf_counter() - t0), nav.distance
+        return clock.fail(), nav.distance
+    return clock.result(route_points(q, pf.shortcut(q.blocked, cells))), nav.distance
 
 
 def plan_astar(q: PlanningQuery) -> PlanResult:
     """The ``astar`` route (the planner's search) start → goal, pulled taut."""
-    t0 = time.perf_counter()
+    clock = _Clock()
     lat = q.lattice
     (sr, sc), (gr, gc) = _cells(q)
     cost = np.where(q.blocked, np.inf, 1.0)
     centre = lat.centres([(gr, gc)])[0]
     found = pf.astar(cost, lat, [(sr, sc, 0.0)], [(gr, gc, math.dist(centre, q.goal))], q.goal)
     if len(found.cells) == 0:
-        return _fail(time.perf_counter() - t0)
-    pts = route_points(q, pf.shortcut(q.blocked, found.cells))
-    return PlanResult(pts, time.perf_counter() - t0)
+        return clock.fail()
+    return clock.result(route_points(q, pf.shortcut(q.blocked, found.cells)))
 
 
 def fmm_field(q: PlanningQuery) -> NDArray[np.float64]:
@@ -254,11 +269,10 @@ def descend(
 
 def plan_fmm(q: PlanningQuery) -> tuple[PlanResult, float, NDArray[np.float64]]:
     """The ``fmm`` route, the field solve's time [s] and the field [m]."""
-    t0 = time.perf_counter()
+    clock = _Clock()
     field = fmm_field(q)
-    t1 = time.perf_counter()
-    pts = descend(field, q)
-    return PlanResult(pts, time.perf_counter() - t0), t1 - t0, field
+    solve = time.perf_counter() - clock.wall
+    return clock.result(descend(field, q)), solve, field
 
 
 # ---------------------------------------------------------------------- heading paths
@@ -287,7 +301,7 @@ def plan_ompl(
         ou.setLogLevel(ou.LogLevel.LOG_ERROR)
         ou.RNG.setSeed(1)
         _OMPL_SEEDED = True
-    t0 = time.perf_counter()
+    clock = _Clock()
     ny, nx = q.blocked.shape
     space = ob.ReedsSheppStateSpace(radius)
     bounds = ob.RealVectorBounds(2)
@@ -320,15 +334,15 @@ def plan_ompl(
         ss.setPlanner(getattr(og, planner)(ss.getSpaceInformation()))
     ss.solve(time_limit)
     if not ss.haveExactSolutionPath():
-        return _fail(time.perf_counter() - t0)
+        return clock.fail()
     ss.simplifySolution()
     path = ss.getSolutionPath()
-    seconds = time.perf_counter() - t0
+    timed = clock.result(np.zeros((0, 2)))
     # Sampled finely (after the clock): a short reversal inside a coarser sample step
     # would read as a sharp turn and hide a cusp.
     path.interpolate(max(2, math.ceil(path.length() / OMPL_CHECK_STEP) + 1))
     xyt = np.array([(s.getX(), s.getY(), s.getYaw()) for s in path.getStates()])
-    return PlanResult(xyt[:, :2], seconds, xyt[:, 2])
+    return timed._replace(points=xyt[:, :2], headings=xyt[:, 2])
 
 
 def route_headings(points: NDArray[np.float64], start_heading: float) -> NDArray[np.float64]:
@@ -343,7 +357,7 @@ def plan_rsplan_route(q: PlanningQuery, route: PlanResult, radius: float) -> Pla
     """The ``rsplan-route`` path along ``route`` (the ``dijkstra`` route)."""
     import rsplan
 
-    t0 = time.perf_counter()
+    clock = _Clock()
     h = route_headings(route.points, q.start[2])
     xyt: list[tuple[float, float, float]] = []
     for i in range(len(route.points) - 1):
@@ -352,7 +366,10 @@ def plan_rsplan_route(q: PlanningQuery, route: PlanResult, radius: float) -> Pla
         wps = rsplan.path(a, b, radius, 0.0, SAMPLE_STEP).waypoints()
         xyt.extend((w.x, w.y, w.yaw) for w in wps[1 if xyt else 0 :])
     arr = np.array(xyt)
-    return PlanResult(arr[:, :2], time.perf_counter() - t0 + route.seconds, arr[:, 2])
+    res = clock.result(arr[:, :2], arr[:, 2])
+    return res._replace(
+        seconds=res.seconds + route.seconds, cpu_seconds=res.cpu_seconds + route.cpu_seconds
+    )
 
 
 # -------------------------------------------------------------------------- measures
@@ -403,6 +420,7 @@ class Outcome(NamedTuple):
     """One method on one query, measured."""
 
     seconds: float
+    cpu_seconds: float
     found: bool
     """A path was returned."""
     success: bool
@@ -418,14 +436,14 @@ class Outcome(NamedTuple):
 def measure(q: PlanningQuery, result: PlanResult, reference: float, radius: float) -> Outcome:
     """Score ``result`` against the ``dijkstra`` route's length ``reference``."""
     if not result.found:
-        return Outcome(result.seconds, False, False, math.nan, -1, True)
+        return Outcome(result.seconds, result.cpu_seconds, False, False, math.nan, -1, True)
     ok = collision_free(q, result.points)
     ratio = pf.path_length(result.points) / reference if reference > 0 else 1.0
     cusps, radius_ok = -1, True
     if result.headings is not None:
         cusps, kappa = cusps_and_curvature(result.points, result.headings)
         radius_ok = kappa <= (1.0 + CURVATURE_TOLERANCE) / radius
-    return Outcome(result.seconds, True, ok, ratio, cusps, radius_ok)
+    return Outcome(result.seconds, result.cpu_seconds, True, ok, ratio, cusps, radius_ok)
 
 
 def field_difference(dijkstra: NDArray, fmm: NDArray, cell: float) -> NDArray[np.float64]:
@@ -449,6 +467,14 @@ class MethodSummary(NamedTuple):
     """Why the method did not run (its library is missing), else ``None``."""
 
 
+def _median_times(result: PlanResult, runs: Sequence[PlanResult]) -> PlanResult:
+    """``result`` with the median wall and processor times of ``runs``."""
+    return result._replace(
+        seconds=statistics.median(r.seconds for r in runs),
+        cpu_seconds=statistics.median(r.cpu_seconds for r in runs),
+    )
+
+
 def run_methods(
     queries: Sequence[PlanningQuery], radius: float, repeats: int = 3
 ) -> tuple[list[MethodSummary], dict[str, list[float]]]:
@@ -469,14 +495,13 @@ def run_methods(
             continue
         solvable += 1
         ref = pf.path_length(route.points)
-        td = statistics.median(plan_dijkstra(q)[0].seconds for _ in range(repeats))
-        out["dijkstra"].append(measure(q, route._replace(seconds=td), ref, radius))
+        d = [plan_dijkstra(q)[0] for _ in range(repeats)]
+        out["dijkstra"].append(measure(q, _median_times(route, d), ref, radius))
         a = [plan_astar(q) for _ in range(repeats)]
-        ta = statistics.median(r.seconds for r in a)
-        out["astar"].append(measure(q, a[0]._replace(seconds=ta), ref, radius))
+        out["astar"].append(measure(q, _median_times(a[0], a), ref, radius))
         if skipped["fmm"] is None:
             f = [plan_fmm(q) for _ in range(repeats)]
-            res = f[0][0]._replace(seconds=statistics.median(r[0].seconds for r in f))
+            res = _median_times(f[0][0], [r[0] for r in f])
             out["fmm"].append(measure(q, res, ref, radius))
             extras["field_ms"].append(1e3 * statistics.median(r[1] for r in f))
             # Compared from the same source: Dijkstra's runs from the goal cell's centre.
@@ -520,6 +545,7 @@ def summary_rows(s: MethodSummary) -> list[tuple[str, float, str]]:
     rows = [
         (f"{name} time median", _pct(ms, 50), "ms"),
         (f"{name} time p99", _pct(ms, 99), "ms"),
+        (f"{name} cpu time median", _pct([1e3 * o.cpu_seconds for o in s.outcomes], 50), "ms"),
         (f"{name} success ({s.queries} queries)", 100.0 * len(ok) / max(s.queries, 1), "%"),
     ]
     if s.method == "dijkstra":  # the reference: always found, length ratio 1
@@ -597,16 +623,18 @@ def bench(quick: bool) -> list[tuple[str, float, str]]:
 def markdown_table(collected: Sequence[tuple[str, list[MethodSummary], dict]]) -> str:
     """The comparison as a markdown table (docs/ALGORITHMS.md §6.7)."""
     head = (
-        "| queries | method | time median / p99 [ms] | success (found) | length / Dijkstra "
-        "median (max) | cusps median (max) | within R |\n|---|---|---|---|---|---|---|"
+        "| queries | method | time median / p99 [ms] | CPU median / p99 [ms] | success (found) "
+        "| length / Dijkstra median (max) | cusps median (max) | within R |\n"
+        "|---|---|---|---|---|---|---|---|"
     )
     lines = [head]
     for source, summaries, _ in collected:
         for s in summaries:
             if s.skipped is not None:
-                lines.append(f"| {source} | {s.method} | skipped: {s.skipped} | | | | |")
+                lines.append(f"| {source} | {s.method} | skipped: {s.skipped} | | | | | |")
                 continue
             ms = [1e3 * o.seconds for o in s.outcomes]
+            cpu = [1e3 * o.cpu_seconds for o in s.outcomes]
             ok = [o for o in s.outcomes if o.success]
             found = sum(o.found for o in s.outcomes)
             ratios = [o.length_ratio for o in ok]
@@ -616,7 +644,8 @@ def markdown_table(collected: Sequence[tuple[str, list[MethodSummary], dict]]) -
             within = f"{sum(o.radius_ok for o in ok)}/{len(ok)}" if heading else "–"
             lines.append(
                 f"| {source} ({s.queries}) | {s.method} | {_pct(ms, 50):.2f} / "
-                f"{_pct(ms, 99):.2f} | {len(ok)}/{s.queries} ({found}) | {_pct(ratios, 50):.3f} "
+                f"{_pct(ms, 99):.2f} | {_pct(cpu, 50):.2f} / {_pct(cpu, 99):.2f} | "
+                f"{len(ok)}/{s.queries} ({found}) | {_pct(ratios, 50):.3f} "
                 f"({_pct(ratios, 100):.3f}) | {cusp_cell} | {within} |"
             )
     return "\n".join(lines)
