@@ -110,7 +110,7 @@ class PlanResult(NamedTuple):
     headings: NDArray[np.float64] | None = None
     """``(n,)`` heading of each point [rad] (heading paths only)."""
     cpu_seconds: float = math.nan
-    """Processor time of the solve [s] (what a loaded machine's wall time inflates)."""
+    """Processor time of the solve [s] (less inflated than wall time on a loaded machine)."""
 
     @property
     def found(self) -> bool:
