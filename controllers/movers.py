@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -83,4 +84,82 @@ def mark_swept(
             occupied[np.ix_(rows, cols)] |= dy[:, None] ** 2 + dx[None, :] ** 2 <= r * r
 
 
-__all__ = ["SWEEP_STEP", "mark_swept", "moving_discs", "trail_discs"]
+@numba.njit(cache=True)
+def _mark_conflicts(
+    occupied: NDArray[np.bool_],
+    movers: NDArray[np.float64],
+    car_x: float,
+    car_y: float,
+    speed: float,
+    before: float,
+    after: float,
+    horizon: float,
+    cell: float,
+) -> None:
+    ny, nx = occupied.shape
+    steps = int(math.floor(horizon / SWEEP_STEP + 1e-9)) + 1
+    for m in range(movers.shape[0]):
+        x, y, r, vx, vy = movers[m, 0], movers[m, 1], movers[m, 2], movers[m, 3], movers[m, 4]
+        k = int(math.ceil(r / cell)) + 1
+        for i in range(steps):
+            t = i * SWEEP_STEP
+            cx, cy = x + vx * t, y + vy * t
+            c0, r0 = int(math.floor(cx / cell)), int(math.floor(cy / cell))
+            for row in range(max(r0 - k, 0), min(r0 + k + 1, ny)):
+                py = (row + 0.5) * cell
+                for col in range(max(c0 - k, 0), min(c0 + k + 1, nx)):
+                    px = (col + 0.5) * cell
+                    if (px - cx) ** 2 + (py - cy) ** 2 > r * r:
+                        continue
+                    arrival = math.hypot(px - car_x, py - car_y) / speed
+                    if arrival - before <= t <= arrival + after:
+                        occupied[row, col] = True
+
+
+def mark_conflicts(
+    occupied: NDArray[np.bool_],
+    movers: NDArray[np.float64],
+    car: tuple[float, float],
+    speed: float,
+    before: float,
+    after: float,
+    horizon: float,
+    cell: float,
+) -> None:
+    """Mark the cells that a mover's disc covers about when the car could get there.
+
+    Time-aware sweep (docs/ALGORITHMS.md §6.7): the car reaches a cell centre ``p`` no
+    earlier than ``|p − car| / speed``; the cell is marked when a mover's disc covers
+    ``p`` (at its tracked velocity, in steps of :data:`SWEEP_STEP`) at a time within
+    ``before`` before to ``after`` after that arrival, and within ``horizon`` [s]. Cells a
+    mover will have left before the car can get there (behind it) stay free, cells it will
+    reach as the car arrives or later (in front of it: the car is often slower, never
+    faster) are marked, so a route passes behind a crossing mover. Next to the car (earliest
+    arrival within ``before``) this covers the plain sweep over the next ``after`` seconds.
+
+    Args:
+        occupied: ``(ny, nx)`` obstacle cells of the window, marked in place.
+        movers: ``(n, 5)`` window-frame discs (x, y, r, vx, vy) (:func:`moving_discs`).
+        car: The car's centre in the window [m].
+        speed: The car's top speed [m/s].
+        before: Margin before the earliest arrival [s].
+        after: Margin after the earliest arrival [s].
+        horizon: Longest look-ahead in time [s] (0: nothing marked).
+        cell: Cell size [m].
+    """
+    if horizon <= 0 or len(movers) == 0:
+        return
+    _mark_conflicts(
+        occupied,
+        np.ascontiguousarray(movers, dtype=np.float64),
+        float(car[0]),
+        float(car[1]),
+        float(speed),
+        float(before),
+        float(after),
+        float(horizon),
+        float(cell),
+    )
+
+
+__all__ = ["SWEEP_STEP", "mark_conflicts", "mark_swept", "moving_discs", "trail_discs"]

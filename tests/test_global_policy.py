@@ -302,13 +302,13 @@ class FixedScenario:
         return self.layout
 
 
-def drive(scenario, seed=0, steps=1200, scenario_options=None, config=None):
+def drive(scenario, seed=0, steps=1200, scenario_options=None, config=None, env_id="CarNav-v0"):
     env = gym.make(
-        "CarNav-v0",
+        env_id,
         scenario=scenario,
         scenario_options=scenario_options,
         max_episode_steps=steps,
-        config=policy_env_config("potential-field-global"),
+        config=policy_env_config("potential-field-global", registered_env_config(env_id)),
     )
     if config is None:
         policy = make_policy("potential-field-global", env.unwrapped.config)
@@ -446,3 +446,70 @@ def test_a_movers_trail_is_not_a_wall_and_the_car_yields_to_it():
     stop = math.sqrt(2 * a_max * (contact - margin))
     assert stop < CFG.vehicle.max_speed
     assert d["speed_limit"] == pytest.approx(stop, abs=0.15)
+
+
+def test_a_crossing_mover_is_passed_behind_not_in_front():
+    # crossing seed 200007: a box walks south across the route at 1.14 m/s (x = 16.57);
+    # drawn where it would go over the next second, the route detoured south, in front of
+    # it, and it ran into the car. Drawn where it will be when the car can get there, the
+    # route passes behind it (north).
+    env_id = "CarNav-fast-v0"
+    config = policy_env_config("potential-field-global", registered_env_config(env_id))
+    env = gym.make(env_id, scenario="crossing", config=config)
+    policy = make_policy("potential-field-global", env.unwrapped.config)
+    obs, info = env.reset(seed=200_007)
+    layout = env.unwrapped.layout
+    (mover,) = layout.movers
+    x_line, vy = mover.motion.origin[0], mover.motion.velocity_xy[1]
+    assert vy < 0  # walks south: behind it is north
+    state, gaps = None, []
+    while True:
+        action, state = policy.predict(obs, state)
+        obs, _, terminated, truncated, info = env.step(action)
+        x, y = info["pose"][:2]
+        if abs(x - x_line) < 1.0:  # the car's centre near the mover's line
+            gaps.append(y - layout.mover_centres(info["sim_time"])[0, 1])
+        if terminated or truncated:
+            break
+    env.close()
+    assert info["goal_reached"] and not info["collision"]
+    # North of the box's centre (behind it) by more than its half length and 1 m.
+    assert gaps and min(gaps) > 0.6 + 1.0
+
+
+def test_movers_are_drawn_where_they_will_be_when_the_car_can_get_there():
+    from controllers.movers import mark_conflicts, mark_swept
+
+    car, speed, cell = (10.0, 10.0), 2.0, CELL
+    # Next to the car (every earliest arrival within the margin before) and cut at the
+    # horizon: the plain sweep.
+    near = np.array([[11.0, 10.0, 0.5, 0.0, 1.0]])
+    a = np.zeros((M, M), bool)
+    b = np.zeros((M, M), bool)
+    mark_conflicts(a, near, car, speed, before=2.0, after=1.0, horizon=1.0, cell=cell)
+    mark_swept(b, near, 1.0, cell)
+    assert a.any() and np.array_equal(a, b)
+    # A mover 6 m ahead walking south across the car's line at 1 m/s, 3 m north of it.
+    far = np.array([[16.0, 13.0, 0.5, 0.0, -1.0]])
+    occ = np.zeros((M, M), bool)
+    mark_conflicts(occ, far, car, speed, before=0.5, after=1.0, horizon=4.0, cell=cell)
+    col = int(16.0 / cell)
+    ys = (np.nonzero(occ[:, col])[0] + 0.5) * cell
+    # Where it stands now it will have left before the car (>= 3.2 s away) gets there.
+    assert not occ[int(13.0 / cell), col]
+    # The car reaches x = 16 after 3 s at the earliest (from 2.5 s with the margin): the
+    # mover is then south of y = 10.5 and goes on south, across the car's line.
+    assert ys.min() < 10.0 < ys.max() <= 13.0 - 2.5 + 0.5
+    # Independent check of every marked cell: the disc covers it within the window.
+    rows, cols = np.nonzero(occ)
+    px, py = (cols + 0.5) * cell, (rows + 0.5) * cell
+    arrival = np.hypot(px - car[0], py - car[1]) / speed
+    t = np.arange(0.0, 4.0 + 1e-9, 0.25)[:, None]
+    cover = (px - 16.0) ** 2 + (py - (13.0 - t)) ** 2 <= 0.25
+    inside = (t >= arrival - 0.5) & (t <= arrival + 1.0)
+    assert np.all(np.any(cover & inside, axis=0))
+    # And the route planned round it passes behind (north of) it, not in front.
+    planner = RoutePlanner(RoutePlannerConfig(), CFG.vehicle, cell, 128)
+    route = planner.plan(np.zeros((M, M), np.uint8), car, (30.0, 10.0), (), 0.0, occ)
+    crossing = np.interp(16.0, route.points[:, 0], route.points[:, 1])
+    assert crossing > 10.0 + 0.5 + planner.lethal_radius
