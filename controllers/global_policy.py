@@ -5,9 +5,11 @@ The classical navigation stack (docs/ALGORITHMS.md §6.7): a global layer
 local layer, the reference controller (:class:`controllers.reference.PotentialFieldPolicy`:
 Ge & Cui forces, Bemporad's law), tracks it by attraction to a look-ahead point on the
 route while its repulsive terms keep reacting to the crop and the tracked obstacles of
-the same observation. Moving tracks are left out of the route (the local layer's velocity
-terms handle them). When the look-ahead point lies behind the car, the local layer's
-forward/backward decision (Eqn 17) reverses towards it.
+the same observation. Moving tracks are drawn into the route's map where they will be when
+the car can get there (:func:`controllers.movers.mark_conflicts`), so the route passes
+behind a crossing mover; the local layer's velocity terms react to them too. When the
+look-ahead point lies behind the car, the local layer's forward/backward decision (Eqn 17)
+reverses towards it.
 
 **Observation.** Besides ``grid``, ``state``, ``scan`` and ``obstacles`` the policy reads
 the two keys of the env's map option (``CarNavConfig(map=MapObservationConfig())``, set by
