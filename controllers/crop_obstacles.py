@@ -3,8 +3,10 @@
 Two sources, both in the body frame of the estimated car centre (x forward, y left):
 
 * the egocentric crop (observation ``grid``): cells at or above ``round(255·τ)`` are
-  obstacle cells, split into 8-connected clusters (``scipy.ndimage.label``); only cells
-  within reach of the force application points are kept;
+  obstacle cells, split into 8-connected clusters (numbered like ``scipy.ndimage.label``:
+  in the raster order of their first cell; compiled, since the call overhead of scipy's on
+  a 64 × 64 crop was a fifth of a decision); only cells within reach of the force
+  application points are kept;
 * the tracked obstacles (``obstacles``, docs/ALGORITHMS.md §2.5): a valid track *matches*
   every cluster with a cell within its radius plus one grid cell of its centre, and a
   cluster takes the velocity of its nearest matching track; tracks that match nothing,
@@ -19,13 +21,86 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from carnav_env.observation import OBSTACLE_INDEX, OBSTACLE_SLOTS
 
-_EIGHT = np.ones((3, 3), dtype=bool)
+
+@numba.njit(cache=True)
+def _root(parent: NDArray[np.int64], k: int) -> int:
+    while parent[k] != k:
+        parent[k] = parent[parent[k]]
+        k = parent[k]
+    return k
+
+
+@numba.njit(cache=True)
+def label8(mask: NDArray[np.bool_]) -> tuple[NDArray[np.int64], int]:
+    """8-connected components of a 2-D mask: ``(labels, n)``, 0 off the mask, 1..n on it.
+
+    Numbered in the raster order of each component's first cell, as
+    ``scipy.ndimage.label`` with a 3 × 3 structure numbers them.
+    """
+    ny, nx = mask.shape
+    lab = np.zeros((ny, nx), dtype=np.int64)
+    parent = np.empty(ny * nx + 1, dtype=np.int64)
+    count = 0
+    for r in range(ny):
+        for c in range(nx):
+            if not mask[r, c]:
+                continue
+            best = 0
+            for dr, dc in ((-1, -1), (-1, 0), (-1, 1), (0, -1)):
+                rr, cc = r + dr, c + dc
+                if rr < 0 or cc < 0 or cc >= nx or lab[rr, cc] == 0:
+                    continue
+                k = _root(parent, lab[rr, cc])
+                if best == 0:
+                    best = k
+                elif k != best:
+                    lo, hi = min(k, best), max(k, best)
+                    parent[hi] = lo
+                    best = lo
+            if best == 0:
+                count += 1
+                parent[count] = count
+                best = count
+            lab[r, c] = best
+    final = np.zeros(count + 1, dtype=np.int64)
+    n = 0
+    for r in range(ny):
+        for c in range(nx):
+            if lab[r, c]:
+                k = _root(parent, lab[r, c])
+                if final[k] == 0:
+                    n += 1
+                    final[k] = n
+                lab[r, c] = final[k]
+    return lab, n
+
+
+@numba.njit(cache=True)
+def _crop_cells(img, threshold, coords, behind, reach):  # type: ignore[no-untyped-def]
+    """Body-frame centres and 0-based labels of the obstacle cells within reach."""
+    mask = img >= threshold
+    if not math.isnan(behind):
+        for c in range(mask.shape[1]):
+            if not coords[c] < behind:
+                mask[:, c] = False
+    lab, _ = label8(mask)
+    rows, cols = np.nonzero(lab)
+    out = np.empty((len(rows), 2))
+    labels = np.empty(len(rows), dtype=np.int64)
+    k = 0
+    for i in range(len(rows)):
+        x, y = coords[cols[i]], coords[rows[i]]
+        if x * x + y * y <= reach * reach:
+            out[k, 0], out[k, 1] = x, y
+            labels[k] = lab[rows[i], cols[i]] - 1
+            k += 1
+    return out[:k], labels[:k]
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,17 +152,9 @@ class CropObstacles:
             and ``(K,)`` cluster indices (8-connectivity over the kept cells).
         """
         img = np.asarray(crop)
-        img = img.reshape(img.shape[-2:])
-        mask = img >= self.threshold
-        if behind is not None:
-            mask &= (self.coords < behind)[None, :]
-        lab, n = ndimage.label(mask, structure=_EIGHT)
-        if n == 0:
-            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        rows, cols = np.nonzero(lab)
-        x, y = self.coords[cols], self.coords[rows]
-        near = x * x + y * y <= self.reach * self.reach
-        return np.column_stack((x[near], y[near])), lab[rows[near], cols[near]].astype(np.int64) - 1
+        img = np.ascontiguousarray(img.reshape(img.shape[-2:]))
+        limit = math.nan if behind is None else float(behind)
+        return _crop_cells(img, self.threshold, self.coords, limit, float(self.reach))
 
     def scan_clusters(
         self, points: NDArray[np.float64], gap: float
@@ -186,4 +253,4 @@ class CropObstacles:
         )
 
 
-__all__ = ["CropObstacles"]
+__all__ = ["CropObstacles", "label8"]

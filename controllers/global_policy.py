@@ -50,6 +50,7 @@ import math
 from dataclasses import replace
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -93,6 +94,37 @@ ROUTE_FIELDS: tuple[str, ...] = (
 _L = len(MEMORY_FIELDS)
 _R = {name: _L + i for i, name in enumerate(ROUTE_FIELDS)}
 _PTS = _L + len(ROUTE_FIELDS)
+
+
+@numba.njit(cache=True)
+def _scan_occupancy(img, threshold, x0, y0, c, s, points, cell):  # type: ignore[no-untyped-def]
+    """Cells ``img ≥ threshold``, and those of the body-frame points seen from (x0, y0, θ)."""
+    ny, nx = img.shape
+    occ = np.empty((ny, nx), dtype=np.bool_)
+    for r in range(ny):
+        for k in range(nx):
+            occ[r, k] = img[r, k] >= threshold
+    for i in range(points.shape[0]):
+        px, py = points[i, 0], points[i, 1]
+        col = int(math.floor((x0 + c * px - s * py) / cell))
+        row = int(math.floor((y0 + s * px + c * py) / cell))
+        if 0 <= row < ny and 0 <= col < nx:
+            occ[row, col] = True
+    return occ
+
+
+@numba.njit(cache=True)
+def _nearest_square(img, threshold, coords, behind, points):  # type: ignore[no-untyped-def]
+    """Least squared distance [m²] to the crop's obstacle cells behind body x ``behind``."""
+    best = np.inf
+    n = img.shape[0]
+    for r in range(n):
+        for k in range(n):
+            if img[r, k] >= threshold and coords[k] < behind:
+                best = min(best, coords[k] * coords[k] + coords[r] * coords[r])
+    for i in range(points.shape[0]):  # and to the points (inf: none of either)
+        best = min(best, points[i, 0] * points[i, 0] + points[i, 1] * points[i, 1])
+    return best
 
 
 class GlobalPotentialFieldPolicy:
@@ -164,6 +196,20 @@ class GlobalPotentialFieldPolicy:
         window[0, row[ok], col[ok]] = 255
         return window
 
+    def _occupied_with_scan(self, window: NDArray, pose: NDArray, points: NDArray) -> NDArray:
+        """The obstacle cells of the map window, those of the scan's returns included."""
+        img = np.ascontiguousarray(np.reshape(window, np.shape(window)[-2:]), dtype=np.uint8)
+        return _scan_occupancy(
+            img,
+            self.planner.threshold,
+            float(pose[0]),
+            float(pose[1]),
+            math.cos(pose[2]),
+            math.sin(pose[2]),
+            np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
+            self.planner.cell,
+        )
+
     def _yield_speed(
         self,
         movers: NDArray[np.float64],
@@ -223,16 +269,17 @@ class GlobalPotentialFieldPolicy:
         The nearest obstacle: the scan's returns, and behind the scanner the crop's cells.
         """
         cfg, veh = self.config, self.env_config.vehicle
-        img = np.asarray(crop).reshape(np.shape(crop)[-2:])
-        coords = self.local.crop_obstacles.coords
-        rows, cols = np.nonzero(img >= self.planner.threshold)
-        behind = coords[cols] < self.env_config.lidar.mount_x
-        d2 = np.concatenate(
-            (coords[cols[behind]] ** 2 + coords[rows[behind]] ** 2, np.sum(points**2, axis=1))
+        img = np.ascontiguousarray(np.reshape(crop, np.shape(crop)[-2:]))
+        d2 = _nearest_square(
+            img,
+            self.planner.threshold,
+            self.local.crop_obstacles.coords,
+            float(self.env_config.lidar.mount_x),
+            np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
         )
         limit = veh.max_speed
-        if len(d2):
-            d = float(np.sqrt(np.min(d2)))
+        if math.isfinite(d2):
+            d = math.sqrt(d2)
             frac = (d - cfg.stop_distance) / (cfg.slow_distance - cfg.stop_distance)
             limit *= min(max(frac, 0.0), 1.0)
         x, y = lookahead
@@ -336,9 +383,11 @@ class GlobalPotentialFieldPolicy:
         # The map without the movers' trails; then what the laser sees now, without the
         # movers themselves (a trail of a false track cannot erase a wall the laser sees).
         if cfg.trail_time <= 0.0:  # the same, in one pass
-            if cfg.use_scan:
-                window = self._window_with_scan(window, pose, points)
-            occupied = self.planner.occupied(window, movers[:, :3])
+            if cfg.use_scan:  # (the window with the scan's cells set to 255, thresholded)
+                occupied = self._occupied_with_scan(window, pose, points)
+            else:
+                occupied = self.planner.occupied(window)
+            self.planner.clear_discs(occupied, movers[:, :3])
         else:
             occupied = self.planner.occupied(window, trail_discs(movers, cfg.trail_time))
             if cfg.use_scan:

@@ -32,8 +32,11 @@ def moving_discs(
     if obstacles is None:
         return np.zeros((0, 5))
     rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
+    valid = rows[:, OBSTACLE_INDEX["valid"]] > 0.5
+    if not valid.any():
+        return np.zeros((0, 5))
     speed = np.hypot(rows[:, OBSTACLE_INDEX["vx"]], rows[:, OBSTACLE_INDEX["vy"]])
-    rows = rows[(rows[:, OBSTACLE_INDEX["valid"]] > 0.5) & (speed >= moving_speed)]
+    rows = rows[valid & (speed >= moving_speed)]
     c, s = math.cos(pose[2]), math.sin(pose[2])
     bx, by = rows[:, OBSTACLE_INDEX["x"]], rows[:, OBSTACLE_INDEX["y"]]
     vx, vy = rows[:, OBSTACLE_INDEX["vx"]], rows[:, OBSTACLE_INDEX["vy"]]

@@ -150,11 +150,16 @@ class RoutePlanner:
         """Obstacle cells ``P ≥ τ`` of the window, without the discs ``clear`` (x, y, r)."""
         img = np.asarray(map_window).reshape(np.shape(map_window)[-2:])
         occ = img >= self.threshold
+        self.clear_discs(occ, clear)
+        return occ
+
+    def clear_discs(self, occupied: NDArray[np.bool_], clear: ArrayLike) -> None:
+        """Unmark, in place, the cells within a cell of the discs ``clear`` (x, y, r) [m]."""
         discs = np.asarray(clear, dtype=np.float64).reshape(-1, 3)
         if len(discs):
             c = self.cell
-            ys = (np.arange(occ.shape[0]) + 0.5) * c
-            xs = (np.arange(occ.shape[1]) + 0.5) * c
+            ys = (np.arange(occupied.shape[0]) + 0.5) * c
+            xs = (np.arange(occupied.shape[1]) + 0.5) * c
             for x, y, r in discs:
                 rr = r + c
                 rows = (ys >= y - rr) & (ys <= y + rr)
@@ -162,8 +167,7 @@ class RoutePlanner:
                 if rows.any() and cols.any():
                     sub = np.ix_(rows, cols)
                     inside = (ys[rows, None] - y) ** 2 + (xs[None, cols] - x) ** 2 <= rr * rr
-                    occ[sub] &= ~inside
-        return occ
+                    occupied[sub] &= ~inside
 
     def plan(
         self,

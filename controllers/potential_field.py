@@ -633,14 +633,24 @@ def goal_fade(
     """
     positive("goal_fade", radius=radius)
     check(exponent >= 1, "goal_fade", "exponent", exponent, "must be >= 1")
-    f = np.asarray(forces, dtype=np.float64).reshape(-1, 2)
-    u = np.asarray(potentials, dtype=np.float64).reshape(-1)
-    rel = np.asarray(points, dtype=np.float64).reshape(-1, 2) - _vec2("goal", goal)
-    rho = np.hypot(rel[:, 0], rel[:, 1])
-    inside = rho < radius
-    scale = np.where(inside, (rho / radius) ** exponent, 1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        grad_coef = np.where(
-            inside & (rho > 0), exponent * rho ** (exponent - 2.0) / radius**exponent, 0.0
-        )
-    return scale[:, None] * f - (u * grad_coef)[:, None] * rel
+    f = np.ascontiguousarray(forces, dtype=np.float64).reshape(-1, 2)
+    u = np.ascontiguousarray(potentials, dtype=np.float64).reshape(-1)
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    g = _vec2("goal", goal)
+    return _goal_fade(f, u, p, float(g[0]), float(g[1]), float(radius), float(exponent))
+
+
+@numba.njit(cache=True)
+def _goal_fade(f, u, p, gx, gy, radius, exponent):  # type: ignore[no-untyped-def]
+    out = np.empty_like(f)
+    for i in range(f.shape[0]):
+        rx, ry = p[i, 0] - gx, p[i, 1] - gy
+        rho = np.hypot(rx, ry)
+        scale, grad = 1.0, 0.0
+        if rho < radius:
+            scale = (rho / radius) ** exponent
+            if rho > 0:
+                grad = exponent * rho ** (exponent - 2.0) / radius**exponent
+        out[i, 0] = scale * f[i, 0] - (u[i] * grad) * rx
+        out[i, 1] = scale * f[i, 1] - (u[i] * grad) * ry
+    return out

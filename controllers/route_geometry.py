@@ -1,15 +1,40 @@
 """Polyline geometry for following a route (docs/ALGORITHMS.md §6.7).
 
 Pure functions on ``(n, 2)`` polylines and body-frame points, used by
-:mod:`controllers.global_policy`.
+:mod:`controllers.global_policy` once or more per decision, so the polyline ones are
+compiled (numba): a route has a handful of vertices, where numpy's per-call overhead
+dominates.
 """
 
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
+
+
+@numba.njit(cache=True)
+def _project(points, px, py, lo, hi):  # type: ignore[no-untyped-def]
+    best, arc_best, begin = np.inf, 0.0, 0.0
+    found = False
+    for i in range(points.shape[0] - 1):
+        ax, ay = points[i, 0], points[i, 1]
+        sx, sy = points[i + 1, 0] - ax, points[i + 1, 1] - ay
+        length = np.hypot(sx, sy)
+        end = begin + length
+        t = ((px - ax) * sx + (py - ay) * sy) / max(length * length, 1e-18)
+        arc = min(max(begin + t * length, max(begin, lo)), min(end, hi))
+        if begin <= hi and end >= lo:
+            f = (arc - begin) / max(length, 1e-18)
+            d = np.hypot(ax + f * sx - px, ay + f * sy - py)
+        else:
+            d = np.inf
+        if not found or d < best:
+            best, arc_best, found = d, arc, True
+        begin += length
+    return arc_best, best
 
 
 def project(
@@ -17,21 +42,12 @@ def project(
 ) -> tuple[float, float]:
     """Nearest point to ``p`` of the polyline's stretch between arc lengths lo and hi.
 
-    Returns ``(arc length, distance)`` of that point.
+    Returns ``(arc length, distance)`` of that point (``(0, inf)`` when no segment of the
+    polyline reaches into the stretch).
     """
-    a, seg = points[:-1], np.diff(points, axis=0)
-    length = np.hypot(seg[:, 0], seg[:, 1])
-    begin = np.concatenate(([0.0], np.cumsum(length)[:-1]))
-    t = ((p[0] - a[:, 0]) * seg[:, 0] + (p[1] - a[:, 1]) * seg[:, 1]) / np.maximum(
-        length * length, 1e-18
-    )
-    arc = np.clip(begin + t * length, np.maximum(begin, lo), np.minimum(begin + length, hi))
-    q = a + ((arc - begin) / np.maximum(length, 1e-18))[:, None] * seg
-    d = np.where(
-        (begin <= hi) & (begin + length >= lo), np.hypot(q[:, 0] - p[0], q[:, 1] - p[1]), np.inf
-    )
-    k = int(np.argmin(d))
-    return float(arc[k]), float(d[k])
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    arc, d = _project(pts, float(p[0]), float(p[1]), float(lo), float(hi))
+    return float(arc), float(d)
 
 
 def within_bearing(
@@ -47,26 +63,36 @@ def within_bearing(
     return (r * math.cos(b), r * math.sin(b))
 
 
+@numba.njit(cache=True)
+def _point_at(points, s):  # type: ignore[no-untyped-def]
+    """(k, x, y): the point at arc length s and the index of its segment (n − 1 past the end)."""
+    n = points.shape[0]
+    end = 0.0
+    for k in range(n - 1):
+        sx, sy = points[k + 1, 0] - points[k, 0], points[k + 1, 1] - points[k, 1]
+        length = np.hypot(sx, sy)
+        end += length
+        if end > s:
+            begin = end - length
+            t = (s - begin) / length if length > 0 else 0.0
+            return k, points[k, 0] + t * sx, points[k, 1] + t * sy
+    return n - 1, points[n - 1, 0], points[n - 1, 1]
+
+
 def point_at(points: NDArray[np.float64], s: float) -> tuple[float, float]:
     """The point at arc length ``s`` along the polyline (clamped to its ends)."""
-    seg = np.diff(points, axis=0)
-    length = np.hypot(seg[:, 0], seg[:, 1])
-    ends = np.cumsum(length)
-    if s >= ends[-1]:
-        return float(points[-1, 0]), float(points[-1, 1])
-    k = int(np.searchsorted(ends, s, side="right"))
-    begin = ends[k] - length[k]
-    t = (s - begin) / length[k] if length[k] > 0 else 0.0
-    q = points[k] + t * seg[k]
-    return float(q[0]), float(q[1])
+    _, x, y = _point_at(np.ascontiguousarray(points, dtype=np.float64), float(s))
+    return float(x), float(y)
 
 
 def tail_from(points: NDArray[np.float64], s: float) -> NDArray[np.float64]:
     """The polyline from arc length ``s`` on."""
-    seg = np.diff(points, axis=0)
-    ends = np.cumsum(np.hypot(seg[:, 0], seg[:, 1]))
-    k = int(np.searchsorted(ends, s, side="right"))
-    return np.vstack([point_at(points, s), points[k + 1 :]])
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    k, x, y = _point_at(pts, float(s))
+    tail = np.empty((len(pts) - k, 2))
+    tail[0] = x, y
+    tail[1:] = pts[k + 1 :]
+    return tail
 
 
 __all__ = ["point_at", "project", "tail_from", "within_bearing"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -52,24 +53,35 @@ def speed_governor(
         ``(forward, reverse)``: u1 ≤ forward and −u1 ≤ reverse [m/s] (``inf`` if unbounded).
     """
     positive("speed_governor", a_max=a_max, eps=eps)
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    dirs = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
-    cel = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
-    rad = np.asarray(cell_radii, dtype=np.float64).reshape(-1)
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+    dirs = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 2)
+    cel = np.ascontiguousarray(cells, dtype=np.float64).reshape(-1, 2)
+    rad = np.ascontiguousarray(cell_radii, dtype=np.float64).reshape(-1)
     if len(cel) == 0:
         return math.inf, math.inf
-    rel = cel[None, :, :] - pts[:, None, :]
-    d = np.hypot(rel[..., 0], rel[..., 1])
-    closing = np.einsum("pkc,pc->pk", rel, dirs) / np.maximum(d, 1e-12)
-    room = np.maximum(d - rad[None, :] - body_radius - margin, eps)
-    with np.errstate(divide="ignore"):
-        limit = np.sqrt(2.0 * a_max * room) / np.abs(closing)
-    forward = limit[closing > 0.0]
-    reverse = limit[closing < 0.0]
-    return (
-        float(forward.min()) if forward.size else math.inf,
-        float(reverse.min()) if reverse.size else math.inf,
+    forward, reverse = _governor(
+        pts, dirs, cel, rad, float(body_radius), float(a_max), float(margin), float(eps)
     )
+    return float(forward), float(reverse)
+
+
+@numba.njit(cache=True)
+def _governor(pts, dirs, cel, rad, body_radius, a_max, margin, eps):  # type: ignore[no-untyped-def]
+    forward, reverse = math.inf, math.inf
+    for p in range(pts.shape[0]):
+        for k in range(cel.shape[0]):
+            rx, ry = cel[k, 0] - pts[p, 0], cel[k, 1] - pts[p, 1]
+            d = np.hypot(rx, ry)
+            closing = (rx * dirs[p, 0] + ry * dirs[p, 1]) / max(d, 1e-12)
+            if closing == 0.0:
+                continue
+            room = max(d - rad[k] - body_radius - margin, eps)
+            limit = np.sqrt(2.0 * a_max * room) / abs(closing)
+            if closing > 0.0:
+                forward = min(forward, limit)
+            else:
+                reverse = min(reverse, limit)
+    return forward, reverse
 
 
 __all__ = ["speed_governor"]
