@@ -103,6 +103,23 @@ def _crop_cells(img, threshold, coords, behind, reach):  # type: ignore[no-untyp
     return out[:k], labels[:k]
 
 
+@numba.njit(cache=True)
+def _scan_clusters(points, reach, gap):  # type: ignore[no-untyped-def]
+    """The points within reach and their labels along the scan (see ``scan_clusters``)."""
+    out = np.empty_like(points)
+    labels = np.zeros(points.shape[0], dtype=np.int64)
+    k, label = 0, 0
+    for i in range(points.shape[0]):
+        x, y = points[i, 0], points[i, 1]
+        if x * x + y * y <= reach * reach:
+            if k > 0 and np.hypot(x - out[k - 1, 0], y - out[k - 1, 1]) > gap:
+                label += 1
+            out[k, 0], out[k, 1] = x, y
+            labels[k] = label
+            k += 1
+    return out[:k], labels[:k]
+
+
 @dataclass(frozen=True, eq=False)
 class CropObstacles:
     """Obstacle cells of the crop and their combination with the tracked obstacles.
@@ -171,13 +188,8 @@ class CropObstacles:
         Returns:
             ``(K', 2)`` points and ``(K',)`` cluster indices from 0.
         """
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        pts = pts[pts[:, 0] ** 2 + pts[:, 1] ** 2 <= self.reach * self.reach]
-        if len(pts) == 0:
-            return pts, np.zeros(0, dtype=np.int64)
-        step = np.hypot(*np.diff(pts, axis=0).T)
-        labels = np.concatenate(([0], np.cumsum(step > gap))).astype(np.int64)
-        return pts, labels
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        return _scan_clusters(pts, float(self.reach), float(gap))
 
     def with_tracks(
         self,

@@ -70,6 +70,7 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -268,6 +269,19 @@ def fresh_memory(n: int) -> NDArray[np.float64]:
     return mem
 
 
+@numba.njit(cache=True)
+def _scan_points(r, cos_a, sin_a, mx, my, max_range):  # type: ignore[no-untyped-def]
+    """Body-frame points of the ranges below max_range, in beam order."""
+    out = np.empty((r.shape[0], 2))
+    k = 0
+    for i in range(r.shape[0]):
+        if r[i] < max_range:
+            out[k, 0] = mx + r[i] * cos_a[i]
+            out[k, 1] = my + r[i] * sin_a[i]
+            k += 1
+    return out[:k]
+
+
 class PotentialFieldPolicy:
     """The paper's reference policy behind SB3's ``predict`` (see the module docstring).
 
@@ -344,9 +358,8 @@ class PotentialFieldPolicy:
     def scan_points(self, scan: NDArray) -> NDArray[np.float64]:
         """Body-frame points ``(K, 2)`` [m] of a scan's returns (beams below max range)."""
         cos_a, sin_a, mx, my, max_range = self._beams
-        r = np.asarray(scan, dtype=np.float64).reshape(-1)
-        hit = r < max_range
-        return np.column_stack((mx + r[hit] * cos_a[hit], my + r[hit] * sin_a[hit]))
+        r = np.ascontiguousarray(scan, dtype=np.float64).reshape(-1)
+        return _scan_points(r, cos_a, sin_a, float(mx), float(my), float(max_range))
 
     def moving_obstacles(
         self, cells: NDArray[np.float64], labels: NDArray[np.int64], obstacles: NDArray

@@ -114,3 +114,26 @@ def test_route_geometry_equals_its_vectorised_form(n):
         p = tuple(RNG.normal(size=2) * 3)
         lo = RNG.uniform(-1, total)
         assert project(pts, p, lo, lo + 4.0) == project_numpy(pts, p, lo, lo + 4.0)
+
+
+def test_scan_points_and_clusters_equal_their_vectorised_form():
+    from carnav_env.config import CarNavConfig
+    from controllers.reference import PotentialFieldPolicy
+
+    cfg = CarNavConfig()
+    policy = PotentialFieldPolicy(cfg)
+    cos_a, sin_a, mx, my, max_range = policy._beams
+    crop = policy.crop_obstacles
+    for _ in range(100):
+        r = RNG.uniform(0.2, 1.3 * max_range, size=cfg.lidar.n_beams)
+        r[RNG.random(r.size) < 0.1] = np.inf  # no echo
+        hit = r < max_range
+        expected = np.column_stack((mx + r[hit] * cos_a[hit], my + r[hit] * sin_a[hit]))
+        points = policy.scan_points(r)
+        np.testing.assert_array_equal(points, expected)
+        pts, labels = crop.scan_clusters(points, 0.5)
+        near = expected[expected[:, 0] ** 2 + expected[:, 1] ** 2 <= crop.reach * crop.reach]
+        np.testing.assert_array_equal(pts, near)
+        if len(near):
+            step = np.hypot(*np.diff(near, axis=0).T)
+            np.testing.assert_array_equal(labels, np.concatenate(([0], np.cumsum(step > 0.5))))
