@@ -62,7 +62,7 @@ STATUS_EMERGENCY = 2
 
 def _vec2(name: str, value: ArrayLike) -> NDArray[np.float64]:
     arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+    if arr.shape != (2,) or not (math.isfinite(arr[0]) and math.isfinite(arr[1])):
         raise ValueError(f"{name} must be a finite 2-vector, got {value!r}")
     return arr
 
