@@ -296,6 +296,16 @@ class OccupancyGrid:
         return self._args
 
     @property
+    def tiled(self) -> bool:
+        """True for several TILE × TILE tiles, False for one row-major tile (§2.1).
+
+        Fixed by the extent; compiled callers pass it as the ``tiled`` constant of
+        :func:`~carnav_env.grid_kernels.integrate_scan_as` and
+        :func:`~carnav_env.grid_kernels.read_seen_crop_as`.
+        """
+        return self._tiles_shape != (1, 1)
+
+    @property
     def scans(self) -> int:
         """The number K of scans integrated."""
         return int(self._state.scans[0])

@@ -111,7 +111,9 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
 
     Only cells whose centre lies in the local window at (x, y, θ) change; their tiles
     get storage on the first write. The pool must have the ``reserve`` of
-    :data:`GRID_PARAMS` free (see the return value).
+    :data:`GRID_PARAMS` free (see the return value). Compiles both walks (one row-major
+    tile, TILE × TILE tiles); a caller that knows its storage runs
+    :func:`integrate_scan_as`, which compiles one.
 
     Args:
         state: A :class:`GridState` (or the same arrays as a plain tuple).
@@ -128,27 +130,34 @@ def integrate_scan(state, x, y, c, s, ox, oy, pts, free):
         True when fewer than ``reserve`` tiles are left free: the caller must grow the
         pool (:meth:`carnav_env.grid.OccupancyGrid.ensure_capacity`) before the next scan.
     """
-    tile_index, _, lf, _, _, tiles, params = state
+    if state[0].size == 1:
+        return integrate_scan_as(state, x, y, c, s, ox, oy, pts, free, False)
+    return integrate_scan_as(state, x, y, c, s, ox, oy, pts, free, True)
+
+
+@numba.njit(cache=True, nogil=True)
+def integrate_scan_as(state, x, y, c, s, ox, oy, pts, free, tiled):
+    """:func:`integrate_scan` for one storage kind: ``tiled`` = the state has several tiles.
+
+    Pass ``tiled`` as a constant from compiled code (``OccupancyGrid.tiled`` picks the
+    caller): numba then compiles this once per value, each with only its walk — a
+    single row-major tile with storage at slot 0 (cell slot ``(iy << sx) + ix``: no
+    tile lookups, no crossings), or TILE × TILE-cell tiles (constant shifts and masks)
+    that get storage on first write. A state of the other kind raises ValueError.
+    """
+    tile_index, cf, lf, pf, scans, tiles, params = state
     sx, sy, _, _, tile_cells = tile_shape(params)
-    if tile_index.size == 1:  # one row-major tile: storage at slot 0 from the first scan
-        if tile_index[0, 0] < 0:
+    if tiled:
+        if tile_index.size == 1 or sx != TILE_SHIFT or sy != TILE_SHIFT:
+            raise ValueError("integrate_scan: tiles of a multi-tile extent must be TILE square")
+    else:
+        if tile_index.size != 1:
+            raise ValueError("integrate_scan_as: tiled=False needs a single-tile state")
+        if tile_index[0, 0] < 0:  # one row-major tile: storage at slot 0 from the first scan
             if lf.shape[0] < tile_cells:
                 raise ValueError("integrate_scan: the state has no storage for its tile")
             tile_index[0, 0] = 0
             tiles[0] = 1
-        return _integrate(state, x, y, c, s, ox, oy, pts, free, False)
-    if sx != TILE_SHIFT or sy != TILE_SHIFT:
-        raise ValueError("integrate_scan: tiles of a multi-tile extent must be TILE square")
-    return _integrate(state, x, y, c, s, ox, oy, pts, free, True)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _integrate(state, x, y, c, s, ox, oy, pts, free, tiled):
-    # The body of integrate_scan. ``tiled`` is a constant at each call: False
-    # compiles the walk of a single row-major tile with storage at slot 0 (cell slot
-    # (iy << sx) + ix: no tile lookups, no crossings), True that of TILE × TILE-cell
-    # tiles (constant shifts and masks) that get storage on first write.
-    tile_index, cf, lf, pf, scans, tiles, params = state
     # Slots are indexed as unsigned integers: numba then drops the negative-index
     # wrap test of every access, which pays for the tile bookkeeping.
     scans[0] += 1
@@ -425,10 +434,12 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
+def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out, tiled):
     # The crop of sample_map under ``seen``, read from the cached bytes p8: same
     # sample positions, same arithmetic. A row whose two ends lie inside the grid
     # (with a margin far above rounding) has every sample inside: no bounds tests.
+    # ``tiled`` is a constant at each call (compiled per storage kind, as
+    # integrate_scan_as).
     x_min = params[_LAT]
     y_min = params[_LAT + 1]
     cell = params[_LAT + 2]
@@ -438,11 +449,13 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out):
     # A single tile (a small extent, docs/ALGORITHMS.md §2.1) is row-major: slot
     # (iy << sx) + ix, no tile lookup per sample; before the first scan it has no
     # storage and every sample is unknown. Several tiles are TILE × TILE cells.
-    single = tile_index.size == 1
+    single = not tiled
+    if single and tile_index.size != 1:
+        raise ValueError("read_seen_crop_as: tiled=False needs a single-tile state")
     if single and tile_index[0, 0] < 0:
         out[:] = 0
         return
-    if not single and (sx != TILE_SHIFT or sy != TILE_SHIFT):
+    if tiled and (tile_index.size == 1 or sx != TILE_SHIFT or sy != TILE_SHIFT):
         raise ValueError("read_crop: tiles of a multi-tile extent must be TILE square")
     inv = 1.0 / cell
     rows = out.shape[1]
@@ -506,15 +519,37 @@ def read_crop(state, x, y, c, s, out):
         s: sin θ.
         out: ``(1, S, S)`` uint8 output.
     """
+    if state[0].size == 1:
+        done = read_seen_crop_as(state, x, y, c, s, out, False)
+    else:
+        done = read_seen_crop_as(state, x, y, c, s, out, True)
+    if done:
+        return
+    cell = state[6][_LAT + 2]
+    h = -0.5 * out.shape[1] * cell
+    no_f32 = np.empty((0, 0), dtype=np.float32)
+    sample_map(state, x, y, c, s, h, h, int(state[6][_MODE]), out, no_f32)
+
+
+@numba.njit(cache=True, nogil=True)
+def read_seen_crop_as(state, x, y, c, s, out, tiled):
+    """:func:`read_crop` of a grid under ``seen`` normalisation, for one storage kind.
+
+    ``tiled`` as in :func:`integrate_scan_as` (a constant from compiled code: one
+    gather compiled per kind). Under another normalisation nothing is written and
+    False returned: the caller then runs :func:`read_crop`, so a caller that needs
+    only ``seen`` never compiles :func:`sample_map`.
+
+    Returns:
+        True when ``out`` holds the crop.
+    """
     tile_index, _, _, seen_bytes, _, _, params = state
+    if int(params[_MODE]) != 0:
+        return False
     cell = params[_LAT + 2]
     h = -0.5 * out.shape[1] * cell
-    mode = int(params[_MODE])
-    if mode == 0:
-        _gather_seen(tile_index, seen_bytes, params, x, y, c, s, h, h, out)
-    else:
-        no_f32 = np.empty((0, 0), dtype=np.float32)
-        sample_map(state, x, y, c, s, h, h, mode, out, no_f32)
+    _gather_seen(tile_index, seen_bytes, params, x, y, c, s, h, h, out, tiled)
+    return True
 
 
 @numba.njit(cache=True, nogil=True)
@@ -648,8 +683,10 @@ __all__ = [
     "tile_shifts",
     "tiles_for",
     "integrate_scan",
+    "integrate_scan_as",
     "sample_map",
     "read_crop",
+    "read_seen_crop_as",
     "window_origin",
     "read_window",
     "read_window_at",

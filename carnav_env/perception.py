@@ -45,7 +45,7 @@ from carnav_env.config import CarNavConfig, GnssConfig, LidarConfig, VehiclePara
 from carnav_env.geodesy import TangentPlane, geodetic_to_enu_kernel
 from carnav_env.geometry import wrap_angle
 from carnav_env.grid import MAX_GRID_CELLS, Cluster, GridSpec, OccupancyGrid
-from carnav_env.grid_kernels import integrate_scan, read_crop
+from carnav_env.grid_kernels import integrate_scan_as, read_crop, read_seen_crop_as
 from carnav_env.observation import OBSTACLE_FIELDS, OBSTACLE_SLOTS
 from carnav_env.sensors import beam_angles, check_ranges, tangent_plane, yaw_to_heading
 from carnav_env.tracking import ObstacleTracker, Track, TrackerConfig, check_dt, track_scan
@@ -324,24 +324,27 @@ _BEAMS = PIPELINE_CONSTANTS.start("beams")
 
 
 @numba.njit(cache=True, nogil=True)
-def _pipeline_kernel(  # noqa: D103
+def _pipeline_step(  # noqa: D103
     ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
-    obstacles,
+    obstacles, tiled,
 ):  # fmt: skip
     # One PerceptionPipeline.step in one call: pose (Eqns 1–2 and the lever arm), scan
     # to world (Eqns 3–4), grid update (if valid), tracker, crop. k = the packed
-    # constants (PIPELINE_CONSTANTS), scratch = (3n,) float64 (heights, then no-echo
-    # endpoints); grid and tracker are the kernel states of the grid and the tracker.
-    # Returns (status, npts, x, y, θ, grow): status −1 is success, −2 a fix beyond the
-    # tangent plane's max_distance, b >= 0 an invalid range in beam b; grow asks for a
-    # bigger tile pool before the next scan (OccupancyGrid.ensure_capacity).
+    # constants (PIPELINE_CONSTANTS), scratch = (3n + 2,) float64 (heights, then no-echo
+    # endpoints, then cos θ, sin θ of the pose); grid and tracker are the kernel states
+    # of the grid and the tracker; tiled = the grid's storage kind, a constant from the
+    # entry points below, so each compiles only its grid walk.
+    # Returns (status, npts, x, y, θ, grow, cropped): status −1 is success, −2 a fix
+    # beyond the tangent plane's max_distance, b >= 0 an invalid range in beam b; grow
+    # asks for a bigger tile pool before the next scan (OccupancyGrid.ensure_capacity);
+    # cropped False: the grid's normalisation is not ``seen``, the caller reads the crop.
     # numba's cache keys on this file only: a change to the grid kernels' storage
     # (docs/ALGORITHMS.md §2.1) must touch this file too, or a stale build runs.
     n = ranges.shape[0]
     rot = _rotation_tuple(roll, pitch, yaw)
     e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_PLANE:_ANTENNA])
     if not near:
-        return -2, 0, e, nn, 0.0, False
+        return -2, 0, e, nn, 0.0, False, True
     dx = k[_ANTENNA]
     dy = k[_ANTENNA + 1]
     dz = k[_ANTENNA + 2]
@@ -359,16 +362,42 @@ def _pipeline_kernel(  # noqa: D103
         ranges, cos_a, sin_a, x, y, rot_a, k[_LEVER:_LIMITS], k[_LIMITS:_BEAMS], pts, hts, free
     )
     if bad >= 0:
-        return bad, 0, x, y, th, False
+        return bad, 0, x, y, th, False, True
     c = math.cos(th)
     s = math.sin(th)
+    scratch[3 * n] = c
+    scratch[3 * n + 1] = s
     points = pts[:npts]
     grow = False
     if valid:
-        grow = integrate_scan(grid, x, y, c, s, ox, oy, points, free[:nfree])
+        grow = integrate_scan_as(grid, x, y, c, s, ox, oy, points, free[:nfree], tiled)
     track_scan(tracker, points, ranges, ox, oy, th, dt, valid, x, y, c, s, obstacles)
-    read_crop(grid, x, y, c, s, crop)
-    return -1, npts, x, y, th, grow
+    cropped = read_seen_crop_as(grid, x, y, c, s, crop, tiled)
+    return -1, npts, x, y, th, grow, cropped
+
+
+@numba.njit(cache=True, nogil=True)
+def _pipeline_single_tile(  # noqa: D103
+    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
+    obstacles,
+):  # fmt: skip
+    # _pipeline_step for a grid of one row-major tile (OccupancyGrid.tiled False).
+    return _pipeline_step(
+        ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
+        obstacles, False,
+    )  # fmt: skip
+
+
+@numba.njit(cache=True, nogil=True)
+def _pipeline_tiles(  # noqa: D103
+    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
+    obstacles,
+):  # fmt: skip
+    # _pipeline_step for a grid of TILE × TILE tiles (OccupancyGrid.tiled True).
+    return _pipeline_step(
+        ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
+        obstacles, True,
+    )  # fmt: skip
 
 
 class PerceptionResult(NamedTuple):
@@ -430,7 +459,7 @@ class PerceptionPipeline:
         )
         self._n = config.lidar.n_beams
         self._dt = config.dt
-        self._scratch = np.empty(3 * self._n)
+        self._scratch = np.empty(3 * self._n + 2)
         cfg, lid, gn = config, config.lidar, config.gnss
         cos_a, sin_a = _beam_trig(lid)
         self._consts = PIPELINE_CONSTANTS.pack(
@@ -486,10 +515,13 @@ class PerceptionPipeline:
         size = self.config.grid.crop_size
         crop = np.empty((1, size, size), dtype=np.uint8)
         obstacles = np.empty(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
-        status, npts, x, y, th, grow = _pipeline_kernel(
+        kernel = _pipeline_tiles if self.grid.tiled else _pipeline_single_tile
+        status, npts, x, y, th, grow, cropped = kernel(
             r, lat, lon, h, valid, roll, pitch, yaw, step_dt, self._consts, self._scratch,
             self.grid.kernel_args, self.tracker.kernel_args, pts, crop, obstacles,
         )  # fmt: skip
+        if not cropped:  # a normalisation other than ``seen``: compiled on first use
+            read_crop(self.grid.kernel_args, x, y, self._scratch[-2], self._scratch[-1], crop)
         if grow:
             self.grid.ensure_capacity()
         if status != -1:

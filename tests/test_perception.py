@@ -603,10 +603,15 @@ def test_pipeline_is_deterministic_and_noise_degrades_gracefully():
     assert 0.01 < np.median(err) < 0.15  # 5 cm per axis → Rayleigh median ≈ 5.9 cm
 
 
-@pytest.mark.parametrize("normalisation", ["seen", "scans", "logodds"])
-def test_one_call_pipeline_equals_its_public_parts(normalisation):
+@pytest.mark.parametrize(
+    ("normalisation", "large"),
+    [("seen", False), ("scans", False), ("logodds", False), ("seen", True), ("logodds", True)],
+)
+def test_one_call_pipeline_equals_its_public_parts(normalisation, large):
     """PerceptionPipeline.step (one compiled call) = estimate_pose, scan_to_world,
-    OccupancyGrid.update, ObstacleTracker.update/observation and OccupancyGrid.crop."""
+    OccupancyGrid.update, ObstacleTracker.update/observation and OccupancyGrid.crop,
+    for a small extent (one row-major tile) and a large one (TILE × TILE tiles; the
+    pipeline compiles a step per storage kind), in every normalisation."""
     from carnav_env.perception import ObstacleTracker, TrackerConfig
 
     cfg = CarNavConfig(
@@ -616,9 +621,11 @@ def test_one_call_pipeline_equals_its_public_parts(normalisation):
         grid=GridConfig(normalisation=normalisation, min_seen=2),
     )
     rng = np.random.default_rng(5)
-    spec = GridSpec.covering((-10.0, -10.0, 12.0, 10.0), cfg.grid)
+    bounds = (-10.0, -10.0, 400.0, 400.0) if large else (-10.0, -10.0, 12.0, 10.0)
+    spec = GridSpec.covering(bounds, cfg.grid)
     pp = PerceptionPipeline(cfg, spec)
     grid = OccupancyGrid(spec, cfg.grid)
+    assert pp.grid.tiled == large
     tracker = ObstacleTracker(TrackerConfig(), spec, cfg.lidar)
     state, lost = None, 0
     for k in range(60):

@@ -14,7 +14,9 @@ from carnav_env.grid_kernels import (
     GRID_PARAMS,
     TILE,
     integrate_scan,
+    integrate_scan_as,
     read_crop,
+    read_seen_crop_as,
     read_window,
     tile_shifts,
     window_origin,
@@ -228,6 +230,18 @@ def test_integrate_scan_refuses_a_state_whose_storage_does_not_fit_its_tiles():
         integrate_scan(odd, *args)
     with pytest.raises(ValueError, match="TILE square"):
         read_crop(odd, 0.0, 0.0, 1.0, 0.0, np.zeros((1, 64, 64), dtype=np.uint8))
+    # The per-kind entry points (tiled as a compile-time constant) refuse the other kind.
+    tiles = OccupancyGrid(GridSpec(0.0, 0.0, 0.5, 2000, 2000), cfg.grid).state
+    assert tiles.tile_index.size > 1
+    crop = np.zeros((1, 64, 64), dtype=np.uint8)
+    with pytest.raises(ValueError, match="tiled=False needs a single-tile state"):
+        integrate_scan_as(tiles, *args, False)
+    with pytest.raises(ValueError, match="tiled=False needs a single-tile state"):
+        read_seen_crop_as(tiles, 0.0, 0.0, 1.0, 0.0, crop, False)
+    with pytest.raises(ValueError, match="TILE square"):
+        integrate_scan_as(st, *args, True)
+    with pytest.raises(ValueError, match="TILE square"):
+        read_seen_crop_as(st, 0.0, 0.0, 1.0, 0.0, crop, True)
     assert grid.scans == 0 and not grid.seen.any()  # the grid itself is untouched
     integrate_scan(st, *args)
     assert grid.scans == 1 and grid.tiles_in_use == 1 and grid.seen.any()
