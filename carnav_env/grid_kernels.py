@@ -434,12 +434,49 @@ def sample_map(state, x, y, c, s, x0, y0, mode, out_u8, out_f):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out, tiled):
+def read_crop(state, x, y, c, s, out):
+    """The egocentric ``(1, S, S)`` uint8 crop at pose (x, y, θ), nearest cell.
+
+    In the grid's own normalisation, as :meth:`carnav_env.grid.OccupancyGrid.crop`.
+
+    Args:
+        state: A :class:`GridState` (or the same arrays as a plain tuple).
+        x: Pose x [m].
+        y: Pose y [m].
+        c: cos θ.
+        s: sin θ.
+        out: ``(1, S, S)`` uint8 output.
+    """
+    if state[0].size == 1:
+        done = read_seen_crop_as(state, x, y, c, s, out, False)
+    else:
+        done = read_seen_crop_as(state, x, y, c, s, out, True)
+    if done:
+        return
+    cell = state[6][_LAT + 2]
+    h = -0.5 * out.shape[1] * cell
+    no_f32 = np.empty((0, 0), dtype=np.float32)
+    sample_map(state, x, y, c, s, h, h, int(state[6][_MODE]), out, no_f32)
+
+
+@numba.njit(cache=True, nogil=True)
+def read_seen_crop_as(state, x, y, c, s, out, tiled):
+    """:func:`read_crop` of a grid under ``seen`` normalisation, for one storage kind.
+
+    ``tiled`` as in :func:`integrate_scan_as` (a constant from compiled code: one
+    gather compiled per kind). Under another normalisation nothing is written and
+    False returned: the caller then runs :func:`read_crop`, so a caller that needs
+    only ``seen`` never compiles :func:`sample_map`.
+
+    Returns:
+        True when ``out`` holds the crop.
+    """
     # The crop of sample_map under ``seen``, read from the cached bytes p8: same
     # sample positions, same arithmetic. A row whose two ends lie inside the grid
     # (with a margin far above rounding) has every sample inside: no bounds tests.
-    # ``tiled`` is a constant at each call (compiled per storage kind, as
-    # integrate_scan_as).
+    tile_index, _, _, p8, _, _, params = state
+    if int(params[_MODE]) != 0:
+        return False
     x_min = params[_LAT]
     y_min = params[_LAT + 1]
     cell = params[_LAT + 2]
@@ -454,13 +491,15 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out, tiled):
         raise ValueError("read_seen_crop_as: tiled=False needs a single-tile state")
     if single and tile_index[0, 0] < 0:
         out[:] = 0
-        return
+        return True
     if tiled and (tile_index.size == 1 or sx != TILE_SHIFT or sy != TILE_SHIFT):
         raise ValueError("read_crop: tiles of a multi-tile extent must be TILE square")
     inv = 1.0 / cell
     rows = out.shape[1]
     cols = out.shape[2]
     of = out.reshape(rows * cols)
+    x0 = -0.5 * out.shape[1] * cell
+    y0 = x0
     xb0 = x0 + 0.5 * cell
     last = cols - 1
     for r in range(rows):
@@ -503,52 +542,6 @@ def _gather_seen(tile_index, p8, params, x, y, c, s, x0, y0, out, tiled):
                     if j >= 0:
                         v = p8[j]
                 of[o + q] = v
-
-
-@numba.njit(cache=True, nogil=True)
-def read_crop(state, x, y, c, s, out):
-    """The egocentric ``(1, S, S)`` uint8 crop at pose (x, y, θ), nearest cell.
-
-    In the grid's own normalisation, as :meth:`carnav_env.grid.OccupancyGrid.crop`.
-
-    Args:
-        state: A :class:`GridState` (or the same arrays as a plain tuple).
-        x: Pose x [m].
-        y: Pose y [m].
-        c: cos θ.
-        s: sin θ.
-        out: ``(1, S, S)`` uint8 output.
-    """
-    if state[0].size == 1:
-        done = read_seen_crop_as(state, x, y, c, s, out, False)
-    else:
-        done = read_seen_crop_as(state, x, y, c, s, out, True)
-    if done:
-        return
-    cell = state[6][_LAT + 2]
-    h = -0.5 * out.shape[1] * cell
-    no_f32 = np.empty((0, 0), dtype=np.float32)
-    sample_map(state, x, y, c, s, h, h, int(state[6][_MODE]), out, no_f32)
-
-
-@numba.njit(cache=True, nogil=True)
-def read_seen_crop_as(state, x, y, c, s, out, tiled):
-    """:func:`read_crop` of a grid under ``seen`` normalisation, for one storage kind.
-
-    ``tiled`` as in :func:`integrate_scan_as` (a constant from compiled code: one
-    gather compiled per kind). Under another normalisation nothing is written and
-    False returned: the caller then runs :func:`read_crop`, so a caller that needs
-    only ``seen`` never compiles :func:`sample_map`.
-
-    Returns:
-        True when ``out`` holds the crop.
-    """
-    tile_index, _, _, seen_bytes, _, _, params = state
-    if int(params[_MODE]) != 0:
-        return False
-    cell = params[_LAT + 2]
-    h = -0.5 * out.shape[1] * cell
-    _gather_seen(tile_index, seen_bytes, params, x, y, c, s, h, h, out, tiled)
     return True
 
 

@@ -22,8 +22,10 @@ Grid and tracks
     :mod:`carnav_env.grid` (§2) and the obstacle tracks of :mod:`carnav_env.tracking`
     (§2.5), then crops the grid around the estimated pose, all in one compiled call
     that hands the grid's and the tracker's public kernel states to their compiled
-    entry points (:func:`~carnav_env.grid_kernels.integrate_scan`,
-    :func:`~carnav_env.grid_kernels.read_crop`, :func:`~carnav_env.tracking.track_scan`).
+    entry points (:func:`~carnav_env.grid_kernels.integrate_scan_as`,
+    :func:`~carnav_env.grid_kernels.read_seen_crop_as`, :func:`~carnav_env.tracking.track_scan`).
+    That call is compiled per grid storage kind (``OccupancyGrid.tiled``), so a cold
+    start compiles only the grid walk its extent uses.
     ``GridSpec``, ``OccupancyGrid``, ``ScanPoints``, ``TrackerConfig`` and friends are
     re-exported here.
 
@@ -35,7 +37,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -323,81 +325,68 @@ _LIMITS = PIPELINE_CONSTANTS.start("limits")
 _BEAMS = PIPELINE_CONSTANTS.start("beams")
 
 
-@numba.njit(cache=True, nogil=True)
-def _pipeline_step(  # noqa: D103
-    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
-    obstacles, tiled,
-):  # fmt: skip
-    # One PerceptionPipeline.step in one call: pose (Eqns 1–2 and the lever arm), scan
-    # to world (Eqns 3–4), grid update (if valid), tracker, crop. k = the packed
-    # constants (PIPELINE_CONSTANTS), scratch = (3n + 2,) float64 (heights, then no-echo
-    # endpoints, then cos θ, sin θ of the pose); grid and tracker are the kernel states
-    # of the grid and the tracker; tiled = the grid's storage kind, a constant from the
-    # entry points below, so each compiles only its grid walk.
-    # Returns (status, npts, x, y, θ, grow, cropped): status −1 is success, −2 a fix
-    # beyond the tangent plane's max_distance, b >= 0 an invalid range in beam b; grow
-    # asks for a bigger tile pool before the next scan (OccupancyGrid.ensure_capacity);
-    # cropped False: the grid's normalisation is not ``seen``, the caller reads the crop.
-    # numba's cache keys on this file only: a change to the grid kernels' storage
-    # (docs/ALGORITHMS.md §2.1) must touch this file too, or a stale build runs.
-    n = ranges.shape[0]
-    rot = _rotation_tuple(roll, pitch, yaw)
-    e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_PLANE:_ANTENNA])
-    if not near:
-        return -2, 0, e, nn, 0.0, False, True
-    dx = k[_ANTENNA]
-    dy = k[_ANTENNA + 1]
-    dz = k[_ANTENNA + 2]
-    x = e - (rot[3] * dx + rot[4] * dy + rot[5] * dz)
-    y = nn - (rot[0] * dx + rot[1] * dy + rot[2] * dz)
-    th = wrap_angle(0.5 * math.pi - yaw)
-    rot_a = np.empty(9)
-    for i in range(9):
-        rot_a[i] = rot[i]
-    cos_a = k[_BEAMS : _BEAMS + n]
-    sin_a = k[_BEAMS + n : _BEAMS + 2 * n]
-    hts = scratch[:n]
-    free = scratch[n : 3 * n].reshape((n, 2))
-    npts, nfree, bad, ox, oy = _scan_kernel(
-        ranges, cos_a, sin_a, x, y, rot_a, k[_LEVER:_LIMITS], k[_LIMITS:_BEAMS], pts, hts, free
-    )
-    if bad >= 0:
-        return bad, 0, x, y, th, False, True
-    c = math.cos(th)
-    s = math.sin(th)
-    scratch[3 * n] = c
-    scratch[3 * n + 1] = s
-    points = pts[:npts]
-    grow = False
-    if valid:
-        grow = integrate_scan_as(grid, x, y, c, s, ox, oy, points, free[:nfree], tiled)
-    track_scan(tracker, points, ranges, ox, oy, th, dt, valid, x, y, c, s, obstacles)
-    cropped = read_seen_crop_as(grid, x, y, c, s, crop, tiled)
-    return -1, npts, x, y, th, grow, cropped
-
-
-@numba.njit(cache=True, nogil=True)
-def _pipeline_single_tile(  # noqa: D103
-    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
-    obstacles,
-):  # fmt: skip
-    # _pipeline_step for a grid of one row-major tile (OccupancyGrid.tiled False).
-    return _pipeline_step(
+def _compiled_step(tiled: bool) -> Any:
+    # The compiled PerceptionPipeline.step for one grid storage kind: ``tiled`` (the
+    # grid's OccupancyGrid.tiled) is a constant of the closure, so numba compiles only
+    # that kind's grid walk and crop gather; the two closures cache apart (numba keys
+    # a closure's cache entry on its cell values).
+    @numba.njit(cache=True, nogil=True)
+    def step(
         ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
-        obstacles, False,
-    )  # fmt: skip
+        obstacles,
+    ):  # fmt: skip
+        # One PerceptionPipeline.step in one call: pose (Eqns 1–2 and the lever arm),
+        # scan to world (Eqns 3–4), grid update (if valid), tracker, crop. k = the
+        # packed constants (PIPELINE_CONSTANTS), scratch = (3n + 2,) float64 (heights,
+        # then no-echo endpoints, then cos θ, sin θ of the pose); grid and tracker are
+        # the kernel states of the grid and the tracker.
+        # Returns (status, npts, x, y, θ, grow, cropped): status −1 is success, −2 a
+        # fix beyond the tangent plane's max_distance, b >= 0 an invalid range in beam
+        # b; grow asks for a bigger tile pool before the next scan
+        # (OccupancyGrid.ensure_capacity); cropped False: the grid's normalisation is
+        # not ``seen``, the caller reads the crop.
+        # numba's cache keys on this file only: a change to the grid kernels' storage
+        # (docs/ALGORITHMS.md §2.1) must touch this file too, or a stale build runs.
+        n = ranges.shape[0]
+        rot = _rotation_tuple(roll, pitch, yaw)
+        e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_PLANE:_ANTENNA])
+        if not near:
+            return -2, 0, e, nn, 0.0, False, True
+        dx = k[_ANTENNA]
+        dy = k[_ANTENNA + 1]
+        dz = k[_ANTENNA + 2]
+        x = e - (rot[3] * dx + rot[4] * dy + rot[5] * dz)
+        y = nn - (rot[0] * dx + rot[1] * dy + rot[2] * dz)
+        th = wrap_angle(0.5 * math.pi - yaw)
+        rot_a = np.empty(9)
+        for i in range(9):
+            rot_a[i] = rot[i]
+        cos_a = k[_BEAMS : _BEAMS + n]
+        sin_a = k[_BEAMS + n : _BEAMS + 2 * n]
+        hts = scratch[:n]
+        free = scratch[n : 3 * n].reshape((n, 2))
+        npts, nfree, bad, ox, oy = _scan_kernel(
+            ranges, cos_a, sin_a, x, y, rot_a, k[_LEVER:_LIMITS], k[_LIMITS:_BEAMS], pts, hts, free
+        )
+        if bad >= 0:
+            return bad, 0, x, y, th, False, True
+        c = math.cos(th)
+        s = math.sin(th)
+        scratch[3 * n] = c
+        scratch[3 * n + 1] = s
+        points = pts[:npts]
+        grow = False
+        if valid:
+            grow = integrate_scan_as(grid, x, y, c, s, ox, oy, points, free[:nfree], tiled)
+        track_scan(tracker, points, ranges, ox, oy, th, dt, valid, x, y, c, s, obstacles)
+        cropped = read_seen_crop_as(grid, x, y, c, s, crop, tiled)
+        return -1, npts, x, y, th, grow, cropped
+
+    return step
 
 
-@numba.njit(cache=True, nogil=True)
-def _pipeline_tiles(  # noqa: D103
-    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
-    obstacles,
-):  # fmt: skip
-    # _pipeline_step for a grid of TILE × TILE tiles (OccupancyGrid.tiled True).
-    return _pipeline_step(
-        ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
-        obstacles, True,
-    )  # fmt: skip
+_STEP_SINGLE_TILE = _compiled_step(False)
+_STEP_TILES = _compiled_step(True)
 
 
 class PerceptionResult(NamedTuple):
@@ -515,7 +504,7 @@ class PerceptionPipeline:
         size = self.config.grid.crop_size
         crop = np.empty((1, size, size), dtype=np.uint8)
         obstacles = np.empty(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
-        kernel = _pipeline_tiles if self.grid.tiled else _pipeline_single_tile
+        kernel = _STEP_TILES if self.grid.tiled else _STEP_SINGLE_TILE
         status, npts, x, y, th, grow, cropped = kernel(
             r, lat, lon, h, valid, roll, pitch, yaw, step_dt, self._consts, self._scratch,
             self.grid.kernel_args, self.tracker.kernel_args, pts, crop, obstacles,

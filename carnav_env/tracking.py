@@ -357,9 +357,13 @@ class TrackerState(NamedTuple):
     """Packed constants, blocks :data:`TRACKER_PARAMS`."""
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def track_scan(state, pts, ranges, ox, oy, heading, dt, usable, px, py, c, s, out):
     """One scan through the tracker in one call: detect, associate and filter, report.
+
+    Inlined into compiled callers (numba IR; its three kernels stay calls), so a
+    caller's build does not optimise and emit those kernels' code once more for this
+    layer (a cold start cost, docs/ALGORITHMS.md §2.5 unchanged).
 
     Args:
         state: A :class:`TrackerState` (or the same arrays as a plain tuple).
