@@ -6,7 +6,8 @@ Example::
     carnav rollout --mission examples/campus_loop.gpx --policy potential-field
 
 Prints one row per episode and a summary line; ``--json`` also writes every episode and
-the summary (:func:`controllers.statistics.summarise`), ``--record`` a rerun recording.
+the summary (:func:`controllers.statistics.summarise`, with the SPL, whose reference
+path is computed only then), ``--record`` a rerun recording.
 ``--mission FILE`` (a ``.gpx``, ``.plan`` or ``.toml`` mission) runs the ``mission``
 scenario on that file; ``--scenario mission`` alone runs generated missions. A mission
 prints its waypoints reached, outcome and SPL per leg
@@ -56,7 +57,7 @@ class RolloutOptions:
     scenario_option: tuple[str, ...] = cli_field((), action="append", metavar="KEY=VALUE")
     """Scenario setting, e.g. difficulty=0.8 (repeatable)."""
     json: str | None = None
-    """Write per-episode results and the summary to this JSON file."""
+    """Write per-episode results and the summary (SPL included) to this JSON file."""
     record: str | None = None
     """Write a rerun recording (.rrd) to this path."""
     record_every: int = 1
@@ -160,7 +161,11 @@ def run(args: argparse.Namespace) -> int:
     results: list[EpisodeResult] = []
     try:
         for i in tqdm(range(opts.episodes), desc=f"{label}/{opts.policy}", unit="ep"):
-            results.append(run_episode(env, policy, opts.seed + i, not opts.stochastic))
+            # The SPL reference path (a Dijkstra on the ground truth, and its kernels'
+            # compile on a cold start) only where it is written: the table has no SPL.
+            results.append(
+                run_episode(env, policy, opts.seed + i, not opts.stochastic, spl=bool(opts.json))
+            )
     finally:
         env.close()  # also closes (flushes) the recorder
     summary = summarise(results)

@@ -205,6 +205,9 @@ def test_rollout_json_and_table(tmp_path, capsys):
     worst = min(e["min_clearance"] for e in eps)
     assert data["summary"]["min_clearance_worst"] == worst
     assert f"min clearance {worst:.3f} m" in text and "success 100.0%" in text
+    # The SPL reference path is computed when the JSON is written (the table has no SPL).
+    assert all(0.0 < e["shortest_path"] <= e["path_length"] for e in eps)
+    assert 0.0 < data["summary"]["spl"] <= 1.0
 
 
 # ------------------------------------------------------------- dataclass options
