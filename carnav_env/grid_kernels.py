@@ -43,7 +43,9 @@ _RES = GRID_PARAMS.start("reserve")
 
 
 # --------------------------------------------------------------------------- helpers
-@numba.njit(cache=True, nogil=True, inline="always")
+# Plain calls, not numba IR inlining: LLVM inlines them all the same, and numba's
+# inliner made the grid walk's cold compile about 2 s slower.
+@numba.njit(cache=True, nogil=True)
 def _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, hx, hy, off):
     # docs/ALGORITHMS.md §2.2 membership of the centre of cell (ix, iy).
     cx = x_min + (ix + 0.5) * cell - px
@@ -51,7 +53,7 @@ def _in_window(ix, iy, x_min, y_min, cell, px, py, c, s, hx, hy, off):
     return abs(c * cx + s * cy - off) <= hx and abs(-s * cx + c * cy) <= hy
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _clip_box(a0, da, a_lo, a_hi, b0, db, b_lo, b_hi, t0, t1):
     # Liang–Barsky: the part [t0, t1] of a0 + t·da, b0 + t·db inside the box; empty
     # (t0 >= t1) when the box is empty or missed.
@@ -79,7 +81,7 @@ def _clip_box(a0, da, a_lo, a_hi, b0, db, b_lo, b_hi, t0, t1):
     return t0, t1
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _dda_axis(g0, dg, i0):
     # Amanatides–Woo along one axis, in cells: the step (±1 or 0), the parameter
     # span of one cell and the parameter of the first boundary crossed, from start
@@ -93,7 +95,7 @@ def _dda_axis(g0, dg, i0):
     return 0, np.inf, np.inf
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _seen_byte(cf, b, min_seen, min_returns):
     # round(255·P) of the cell whose counts start at cf[b], P = hits/seen under the
     # ``seen`` normalisation (exactly as OccupancyGrid.probability, then as the crop).
