@@ -22,8 +22,10 @@ Grid and tracks
     :mod:`carnav_env.grid` (§2) and the obstacle tracks of :mod:`carnav_env.tracking`
     (§2.5), then crops the grid around the estimated pose, all in one compiled call
     that hands the grid's and the tracker's public kernel states to their compiled
-    entry points (:func:`~carnav_env.grid_kernels.integrate_scan`,
-    :func:`~carnav_env.grid_kernels.read_crop`, :func:`~carnav_env.tracking.track_scan`).
+    entry points (:func:`~carnav_env.grid_kernels.integrate_scan_as`,
+    :func:`~carnav_env.grid_kernels.read_seen_crop_as`, :func:`~carnav_env.tracking.track_scan`).
+    That call is compiled per grid storage kind (``OccupancyGrid.tiled``), so a cold
+    start compiles only the grid walk its extent uses.
     ``GridSpec``, ``OccupancyGrid``, ``ScanPoints``, ``TrackerConfig`` and friends are
     re-exported here.
 
@@ -35,7 +37,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -45,7 +47,7 @@ from carnav_env.config import CarNavConfig, GnssConfig, LidarConfig, VehiclePara
 from carnav_env.geodesy import TangentPlane, geodetic_to_enu_kernel
 from carnav_env.geometry import wrap_angle
 from carnav_env.grid import MAX_GRID_CELLS, Cluster, GridSpec, OccupancyGrid
-from carnav_env.grid_kernels import integrate_scan, read_crop
+from carnav_env.grid_kernels import integrate_scan_as, read_crop, read_seen_crop_as
 from carnav_env.observation import OBSTACLE_FIELDS, OBSTACLE_SLOTS
 from carnav_env.sensors import beam_angles, check_ranges, tangent_plane, yaw_to_heading
 from carnav_env.tracking import ObstacleTracker, Track, TrackerConfig, check_dt, track_scan
@@ -323,52 +325,68 @@ _LIMITS = PIPELINE_CONSTANTS.start("limits")
 _BEAMS = PIPELINE_CONSTANTS.start("beams")
 
 
-@numba.njit(cache=True, nogil=True)
-def _pipeline_kernel(  # noqa: D103
-    ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
-    obstacles,
-):  # fmt: skip
-    # One PerceptionPipeline.step in one call: pose (Eqns 1–2 and the lever arm), scan
-    # to world (Eqns 3–4), grid update (if valid), tracker, crop. k = the packed
-    # constants (PIPELINE_CONSTANTS), scratch = (3n,) float64 (heights, then no-echo
-    # endpoints); grid and tracker are the kernel states of the grid and the tracker.
-    # Returns (status, npts, x, y, θ, grow): status −1 is success, −2 a fix beyond the
-    # tangent plane's max_distance, b >= 0 an invalid range in beam b; grow asks for a
-    # bigger tile pool before the next scan (OccupancyGrid.ensure_capacity).
-    # numba's cache keys on this file only: a change to the grid kernels' storage
-    # (docs/ALGORITHMS.md §2.1) must touch this file too, or a stale build runs.
-    n = ranges.shape[0]
-    rot = _rotation_tuple(roll, pitch, yaw)
-    e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_PLANE:_ANTENNA])
-    if not near:
-        return -2, 0, e, nn, 0.0, False
-    dx = k[_ANTENNA]
-    dy = k[_ANTENNA + 1]
-    dz = k[_ANTENNA + 2]
-    x = e - (rot[3] * dx + rot[4] * dy + rot[5] * dz)
-    y = nn - (rot[0] * dx + rot[1] * dy + rot[2] * dz)
-    th = wrap_angle(0.5 * math.pi - yaw)
-    rot_a = np.empty(9)
-    for i in range(9):
-        rot_a[i] = rot[i]
-    cos_a = k[_BEAMS : _BEAMS + n]
-    sin_a = k[_BEAMS + n : _BEAMS + 2 * n]
-    hts = scratch[:n]
-    free = scratch[n : 3 * n].reshape((n, 2))
-    npts, nfree, bad, ox, oy = _scan_kernel(
-        ranges, cos_a, sin_a, x, y, rot_a, k[_LEVER:_LIMITS], k[_LIMITS:_BEAMS], pts, hts, free
-    )
-    if bad >= 0:
-        return bad, 0, x, y, th, False
-    c = math.cos(th)
-    s = math.sin(th)
-    points = pts[:npts]
-    grow = False
-    if valid:
-        grow = integrate_scan(grid, x, y, c, s, ox, oy, points, free[:nfree])
-    track_scan(tracker, points, ranges, ox, oy, th, dt, valid, x, y, c, s, obstacles)
-    read_crop(grid, x, y, c, s, crop)
-    return -1, npts, x, y, th, grow
+def _compiled_step(tiled: bool) -> Any:
+    # The compiled PerceptionPipeline.step for one grid storage kind: ``tiled`` (the
+    # grid's OccupancyGrid.tiled) is a constant of the closure, so numba compiles only
+    # that kind's grid walk and crop gather; the two closures cache apart (numba keys
+    # a closure's cache entry on its cell values).
+    @numba.njit(cache=True, nogil=True)
+    def step(
+        ranges, lat, lon, h, valid, roll, pitch, yaw, dt, k, scratch, grid, tracker, pts, crop,
+        obstacles,
+    ):  # fmt: skip
+        # One PerceptionPipeline.step in one call: pose (Eqns 1–2 and the lever arm),
+        # scan to world (Eqns 3–4), grid update (if valid), tracker, crop. k = the
+        # packed constants (PIPELINE_CONSTANTS), scratch = (3n + 2,) float64 (heights,
+        # then no-echo endpoints, then cos θ, sin θ of the pose); grid and tracker are
+        # the kernel states of the grid and the tracker.
+        # Returns (status, npts, x, y, θ, grow, cropped): status −1 is success, −2 a
+        # fix beyond the tangent plane's max_distance, b >= 0 an invalid range in beam
+        # b; grow asks for a bigger tile pool before the next scan
+        # (OccupancyGrid.ensure_capacity); cropped False: the grid's normalisation is
+        # not ``seen``, the caller reads the crop.
+        # numba's cache keys on this file only: a change to the grid kernels' storage
+        # (docs/ALGORITHMS.md §2.1) must touch this file too, or a stale build runs.
+        n = ranges.shape[0]
+        rot = _rotation_tuple(roll, pitch, yaw)
+        e, nn, _, near = geodetic_to_enu_kernel(lat, lon, h, k[_PLANE:_ANTENNA])
+        if not near:
+            return -2, 0, e, nn, 0.0, False, True
+        dx = k[_ANTENNA]
+        dy = k[_ANTENNA + 1]
+        dz = k[_ANTENNA + 2]
+        x = e - (rot[3] * dx + rot[4] * dy + rot[5] * dz)
+        y = nn - (rot[0] * dx + rot[1] * dy + rot[2] * dz)
+        th = wrap_angle(0.5 * math.pi - yaw)
+        rot_a = np.empty(9)
+        for i in range(9):
+            rot_a[i] = rot[i]
+        cos_a = k[_BEAMS : _BEAMS + n]
+        sin_a = k[_BEAMS + n : _BEAMS + 2 * n]
+        hts = scratch[:n]
+        free = scratch[n : 3 * n].reshape((n, 2))
+        npts, nfree, bad, ox, oy = _scan_kernel(
+            ranges, cos_a, sin_a, x, y, rot_a, k[_LEVER:_LIMITS], k[_LIMITS:_BEAMS], pts, hts, free
+        )
+        if bad >= 0:
+            return bad, 0, x, y, th, False, True
+        c = math.cos(th)
+        s = math.sin(th)
+        scratch[3 * n] = c
+        scratch[3 * n + 1] = s
+        points = pts[:npts]
+        grow = False
+        if valid:
+            grow = integrate_scan_as(grid, x, y, c, s, ox, oy, points, free[:nfree], tiled)
+        track_scan(tracker, points, ranges, ox, oy, th, dt, valid, x, y, c, s, obstacles)
+        cropped = read_seen_crop_as(grid, x, y, c, s, crop, tiled)
+        return -1, npts, x, y, th, grow, cropped
+
+    return step
+
+
+_STEP_SINGLE_TILE = _compiled_step(False)
+_STEP_TILES = _compiled_step(True)
 
 
 class PerceptionResult(NamedTuple):
@@ -430,7 +448,7 @@ class PerceptionPipeline:
         )
         self._n = config.lidar.n_beams
         self._dt = config.dt
-        self._scratch = np.empty(3 * self._n)
+        self._scratch = np.empty(3 * self._n + 2)
         cfg, lid, gn = config, config.lidar, config.gnss
         cos_a, sin_a = _beam_trig(lid)
         self._consts = PIPELINE_CONSTANTS.pack(
@@ -486,10 +504,13 @@ class PerceptionPipeline:
         size = self.config.grid.crop_size
         crop = np.empty((1, size, size), dtype=np.uint8)
         obstacles = np.empty(OBSTACLE_SLOTS * len(OBSTACLE_FIELDS), dtype=np.float32)
-        status, npts, x, y, th, grow = _pipeline_kernel(
+        kernel = _STEP_TILES if self.grid.tiled else _STEP_SINGLE_TILE
+        status, npts, x, y, th, grow, cropped = kernel(
             r, lat, lon, h, valid, roll, pitch, yaw, step_dt, self._consts, self._scratch,
             self.grid.kernel_args, self.tracker.kernel_args, pts, crop, obstacles,
         )  # fmt: skip
+        if not cropped:  # a normalisation other than ``seen``: compiled on first use
+            read_crop(self.grid.kernel_args, x, y, self._scratch[-2], self._scratch[-1], crop)
         if grow:
             self.grid.ensure_capacity()
         if status != -1:
