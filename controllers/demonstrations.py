@@ -50,7 +50,12 @@ from numpy.typing import NDArray
 import carnav_env
 from carnav_env.config import CarNavConfig, from_dict
 from carnav_env.validate import check, in_range, integer
-from controllers.registry import make_policy
+from controllers.registry import (
+    MAP_POLICIES,
+    make_policy,
+    policy_env_config,
+    registered_env_config,
+)
 from controllers.rl_config import json_default
 
 FORMAT_VERSION = 1
@@ -78,8 +83,9 @@ class RolloutSpec:
     env_id: str = "CarNav-fast-v0"
     """Registered env id."""
     env_config: CarNavConfig | None = None
-    """Env settings (the env id's registered ones if omitted); they must give the
-    expert its keys too."""
+    """Env settings (the env id's registered ones if omitted). The episodes run on them
+    with the keys the expert reads switched on (:meth:`expert_env_config`: the map window
+    for ``potential-field-global``); the learner's keys are the same either way."""
     scenario: str = "random"
     """Scenario name."""
     scenario_options: tuple[tuple[str, Any], ...] = ()
@@ -98,10 +104,10 @@ class RolloutSpec:
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        make_policy(self.expert, self.env_config)  # names an unknown expert clearly
         check(len(self.learner_keys) > 0, o, "learner_keys", self.learner_keys, "is empty")
         ids = [k for k in gym.registry if k.startswith("CarNav")]
         check(self.env_id in gym.registry, o, "env_id", self.env_id, f"known: {ids}")
+        make_policy(self.expert, self.expert_env_config())  # names an unknown expert clearly
         integer(o, "seed", self.seed, 0)
         if self.max_difficulty is not None:
             check(
@@ -113,11 +119,23 @@ class RolloutSpec:
             )
             in_range(o, "max_difficulty", self.max_difficulty, 0.0, 1.0)
 
+    def expert_env_config(self) -> CarNavConfig | None:
+        """``env_config`` (the env id's registered one if omitted) with the expert's keys on.
+
+        ``None`` (the registered config, unchanged) for an expert that reads no extra key,
+        so its episodes are the ones it always ran (``policy_env_config``).
+        """
+        if self.expert not in MAP_POLICIES:
+            return self.env_config
+        base = self.env_config or registered_env_config(self.env_id)
+        return policy_env_config(self.expert, base)
+
     def make_env(self) -> gym.Env:
         """The unfiltered env the episodes run on (the expert sees every key)."""
         kw: dict[str, Any] = {}
-        if self.env_config is not None:
-            kw["config"] = self.env_config
+        config = self.expert_env_config()
+        if config is not None:
+            kw["config"] = config
         options = dict(self.scenario_options)
         if self.max_difficulty is not None:
             from controllers.curriculum import CurriculumScenario

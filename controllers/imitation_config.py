@@ -24,8 +24,10 @@ class ImitationConfig:
 
     expert: str = "potential-field"
     """Registered policy that labels the states (``make_policy`` name, e.g.
-    ``potential-field-global`` once it exists). It reads its own observation keys from the
-    same env step; the learner is fed only its own (``observation_keys``)."""
+    ``potential-field-global``). The episodes run with the keys it reads switched on
+    (``policy_env_config``: the map window for ``potential-field-global``), and it reads
+    them from the same env step; the learner is fed only its own (``observation_keys``),
+    and its model and sidecar keep the env config without them."""
     episodes: int = 200
     """Expert episodes (BC), or episodes per round (DAgger)."""
     max_difficulty: float = 1.0

@@ -312,3 +312,62 @@ def test_cli_imitation_bad_input_is_one_line_exit_2(args, message, tmp_path, cap
     err = capsys.readouterr().err
     assert err.startswith("carnav train: error: ") and message in err
     assert err.count("\n") == 1 and not any(tmp_path.iterdir())
+
+
+def test_global_expert_gets_its_map_and_labels_what_it_returns():
+    """``potential-field-global`` as the expert: its episodes run with the map window on.
+
+    Replayed independently (a map-on env built by ``policy_env_config``, the same reset
+    seed), every stored label is the action the global policy returns on that step's
+    observation, and every stored learner row is that observation's grid/scan/state; an env
+    without the map, driven by the stored actions, gives the same learner rows (the map
+    keys change nothing the learner sees). The same seed gives the same dataset.
+    """
+    from controllers.curriculum import CurriculumScenario
+
+    spec = RolloutSpec(expert="potential-field-global", max_difficulty=0.5)
+    assert spec.expert_env_config().map is not None and FAST.map is None
+    demos = collect(spec, range(2), chunk_size=1, progress=False)
+    assert sorted(demos.obs) == ["grid", "scan", "state"] and demos.episodes["reached"].all()
+    assert demos.meta["env_config"]["map"] is not None
+    _same(collect(spec, range(2), chunk_size=2, progress=False), demos)
+    rows = np.flatnonzero(demos.episode == 0)
+    map_cfg = registry.policy_env_config("potential-field-global", FAST)
+    expert = make_policy("potential-field-global", map_cfg)
+    for cfg, drive in ((map_cfg, "expert"), (FAST, "stored")):
+        env = gym.make("CarNav-fast-v0", config=cfg, scenario=CurriculumScenario(0.5, {}))
+        obs, _ = env.reset(seed=episode_seed(0, 0))
+        state, start = None, True
+        for r in rows:
+            for k in ("grid", "scan", "state"):
+                np.testing.assert_array_equal(demos.obs[k][r], obs[k], err_msg=f"{drive} {k}")
+            if drive == "expert":
+                action, state = expert.predict(obs, state, np.array([start]), True)
+                np.testing.assert_array_equal(demos.action[r], action)
+            else:
+                action = demos.action[r]
+            start = False
+            obs, *_ = env.step(action)
+        env.close()
+
+
+def test_dagger_with_the_global_expert_keeps_the_learner_off_the_map(tmp_path):
+    """DAgger labelled by ``potential-field-global``: the learner drives round 1 on the
+    map-on env, yet its model, its dataset and its sidecar know only grid/scan/state."""
+    cfg = TrainConfig(
+        scenario="empty", curriculum=False, out=str(tmp_path), name="g", progress=False
+    )
+    md = train_imitation(
+        cfg,
+        AgentConfig(algo="dagger"),
+        ImitationConfig(
+            expert="potential-field-global", episodes=1, epochs=1, rounds=2, beta_rampdown=1
+        ),
+    )
+    demos = Demonstrations.load(md["dataset_path"])
+    assert sorted(demos.obs) == ["grid", "scan", "state"]
+    assert demos.episodes["round"].tolist() == [0, 1]
+    assert not demos.expert_acted[demos.episode == 1].any()  # β = 0: the learner drove
+    assert md["env_config"]["map"] is None and demos.meta["env_config"]["map"] is not None
+    pol = make_policy(md["model_path"], FAST)  # loads on an env without the map
+    assert pol.keys == ("grid", "scan", "state")
