@@ -86,7 +86,9 @@ def run(args: argparse.Namespace) -> int:
 
             make_policy(im_cfg.expert, env_config)  # an unknown --expert fails here
     if agent_cfg.algo in ("bc", "dagger"):
-        return run_imitation(train_cfg, agent_cfg, im_cfg, env_config, options)
+        return run_imitation(
+            train_cfg, agent_cfg, im_cfg, env_config, options, schedule.trap_fraction
+        )
     with user_input():
         if train_cfg.curriculum:
             from controllers.training import CurriculumScenario
@@ -108,8 +110,12 @@ def run_imitation(
     im_cfg: ImitationConfig,
     env_config: object,
     options: dict[str, object],
+    trap_fraction: float = 0.0,
 ) -> int:
-    """``--algo bc|dagger``: clone the expert and print where the model and data went."""
+    """``--algo bc|dagger``: clone the expert and print where the model and data went.
+
+    ``--trap-fraction`` (a curriculum option) mixes ``trap`` layouts into its episodes.
+    """
     import sys
 
     from controllers.imitation import train_imitation
@@ -121,6 +127,7 @@ def run_imitation(
         env_config,  # type: ignore[arg-type]
         options,
         command=" ".join(["carnav", *sys.argv[1:]]),
+        trap_fraction=trap_fraction,
     )
     print(
         f"{md['trained_by']}: {md['dataset_rows']} expert-labelled steps from "

@@ -19,7 +19,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from carnav_env.scenarios import Layout, RandomScenario
+from carnav_env.scenarios import Layout, RandomScenario, TrapScenario
 from carnav_env.validate import check, in_range, integer, invalid
 
 
@@ -37,10 +37,14 @@ class CurriculumSchedule:
     """Episodes in the success-rate window (cleared after each promotion)."""
     ramp_fraction: float = 0.7
     """The level is at least a ramp start→1 that ends at this fraction of the budget (0: off)."""
+    trap_fraction: float = 0.0
+    """Share of the episodes drawn from the ``trap`` family instead of ``random``, at a
+    difficulty from the same U(0, L) (:class:`CurriculumScenario`; 0: ``random`` only).
+    ``carnav train --algo bc|dagger`` draws its expert episodes the same way."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        for name in ("start_level", "promote_at", "ramp_fraction"):
+        for name in ("start_level", "promote_at", "ramp_fraction", "trap_fraction"):
             in_range(o, name, getattr(self, name), 0.0, 1.0)
         in_range(o, "level_step", self.level_step, 0.0, 1.0, include_lo=False)
         integer(o, "window", self.window, 1)
@@ -70,22 +74,33 @@ class CurriculumScenario:
 
     A mutable scenario (its ``level`` is the curriculum's state, moved by
     :class:`controllers.callbacks.CurriculumCallback` through :class:`CurriculumLevel`);
-    every draw comes from the env's generator.
+    every draw comes from the env's generator. With ``trap_fraction`` p > 0 an episode is
+    a ``trap`` layout (:class:`~carnav_env.scenarios.TrapScenario`, ``kind="mixed"``) with
+    probability p, at a difficulty from the same U(0, ``level``); with p = 0 the generator
+    is drawn exactly as without the option.
     """
 
-    def __init__(self, level: float = 0.2, options: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        level: float = 0.2,
+        options: dict[str, Any] | None = None,
+        trap_fraction: float = 0.0,
+    ) -> None:
         """Create the scenario.
 
         Args:
             level: Initial top of the difficulty range, in [0, 1].
             options: Further :class:`~carnav_env.scenarios.RandomScenario` settings (not
-                ``difficulty``).
+                ``difficulty``; the trap layouts use their defaults).
+            trap_fraction: Share of ``trap`` layouts, in [0, 1].
 
         Raises:
-            ValueError: for a bad level or option.
+            ValueError: for a bad level, option or trap fraction.
         """
         self.options = dict(options or {})
         o = type(self).__name__
+        in_range(o, "trap_fraction", trap_fraction, 0.0, 1.0)
+        self.trap_fraction = float(trap_fraction)
         why = "'difficulty' is set by the curriculum"
         check("difficulty" not in self.options, o, "options", self.options, why)
         try:
@@ -107,9 +122,12 @@ class CurriculumScenario:
         self._level = float(value)
 
     def sample(self, rng: np.random.Generator) -> Layout:
-        """Draw a difficulty in [0, level], then a ``random`` layout at it."""
+        """Draw a difficulty in [0, level], then a ``random`` (or ``trap``) layout at it."""
+        trap = self.trap_fraction > 0.0 and float(rng.random()) < self.trap_fraction
         d = float(rng.uniform(0.0, self._level))
         self.last_difficulty = d
+        if trap:
+            return TrapScenario(difficulty=d).sample(rng)
         return RandomScenario(difficulty=d, **self.options).sample(rng)
 
 

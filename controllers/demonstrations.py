@@ -93,6 +93,9 @@ class RolloutSpec:
     max_difficulty: float | None = 1.0
     """``random``: draw each episode's difficulty from U(0, this); ``None``: the
     options' fixed difficulty."""
+    trap_fraction: float = 0.0
+    """``random`` with ``max_difficulty``: share of ``trap`` layouts instead
+    (:class:`controllers.curriculum.CurriculumScenario`)."""
     seed: int = 0
     """Dataset seed (:func:`episode_seed`)."""
     keep_expert_failures: bool = False
@@ -118,6 +121,14 @@ class RolloutSpec:
                 f"applies to scenario 'random' only, got {self.scenario!r}",
             )
             in_range(o, "max_difficulty", self.max_difficulty, 0.0, 1.0)
+        in_range(o, "trap_fraction", self.trap_fraction, 0.0, 1.0)
+        check(
+            self.trap_fraction == 0.0 or self.max_difficulty is not None,
+            o,
+            "trap_fraction",
+            self.trap_fraction,
+            "applies to scenario 'random' with max_difficulty only",
+        )
 
     def expert_env_config(self) -> CarNavConfig | None:
         """``env_config`` (the env id's registered one if omitted) with the expert's keys on.
@@ -140,7 +151,7 @@ class RolloutSpec:
         if self.max_difficulty is not None:
             from controllers.curriculum import CurriculumScenario
 
-            kw["scenario"] = CurriculumScenario(self.max_difficulty, options)
+            kw["scenario"] = CurriculumScenario(self.max_difficulty, options, self.trap_fraction)
         else:
             kw["scenario"] = self.scenario
             if options:

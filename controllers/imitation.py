@@ -138,13 +138,15 @@ def train_imitation(
     env_config: CarNavConfig | None = None,
     scenario_options: dict[str, Any] | None = None,
     command: str = "",
+    trap_fraction: float = 0.0,
 ) -> dict[str, Any]:
     """BC or DAgger (``agent_cfg.algo``), saving ``model.zip``, its sidecar and the dataset.
 
     The run folder ``train_cfg.out/name`` receives ``model.zip`` + ``model.json`` and
     ``demos.npz`` + ``demos.json`` (the aggregate dataset); ``bc_log.csv`` holds the
     per-epoch losses. The expert episodes use ``train_cfg.scenario`` (``random``: each
-    difficulty drawn from U(0, ``im_cfg.max_difficulty``)) and ``train_cfg.seed``.
+    difficulty drawn from U(0, ``im_cfg.max_difficulty``), a ``trap`` layout instead with
+    probability ``trap_fraction``) and ``train_cfg.seed``.
 
     Returns:
         The sidecar metadata (with ``model_path`` and ``dataset_path``).
@@ -168,6 +170,7 @@ def train_imitation(
         scenario=train_cfg.scenario,
         scenario_options=options,
         max_difficulty=im_cfg.max_difficulty if train_cfg.scenario == "random" else None,
+        trap_fraction=trap_fraction,
         seed=train_cfg.seed,
         keep_expert_failures=im_cfg.keep == "all",
         torch_threads=train_cfg.torch_threads,
@@ -205,6 +208,7 @@ def train_imitation(
         "env_config": env_used,
         "scenario": train_cfg.scenario,
         "scenario_options": dict(options),
+        "trap_fraction": trap_fraction,
         "seed": train_cfg.seed,
     }
     t = time.perf_counter()

@@ -149,7 +149,7 @@ def make_train_env(
                 kw["config"] = env_config
             scenario = None
             if train_cfg.curriculum:
-                scenario = CurriculumScenario(schedule.start_level, options)
+                scenario = CurriculumScenario(schedule.start_level, options, schedule.trap_fraction)
                 kw["scenario"] = scenario
             else:
                 kw["scenario"] = train_cfg.scenario

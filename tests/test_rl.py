@@ -207,6 +207,31 @@ def test_curriculum_scenario_draws_difficulty_from_its_rng():
         CurriculumScenario(options={"no_such_knob": 1})
 
 
+def test_curriculum_scenario_mixes_in_trap_layouts_at_its_fraction():
+    """With ``trap_fraction`` p each draw is, by one uniform of the rng, a trap layout at
+    the curriculum's difficulty (checked against TrapScenario / RandomScenario twins)."""
+    from carnav_env.scenarios import TrapScenario
+
+    sc = CurriculumScenario(level=0.8, trap_fraction=0.3)
+    rng = np.random.default_rng(11)
+    twin = np.random.default_rng(11)
+    traps = 0
+    for _ in range(60):
+        layout = sc.sample(rng)
+        trap = twin.random() < 0.3
+        d = twin.uniform(0.0, 0.8)
+        expected = (TrapScenario if trap else RandomScenario)(difficulty=d).sample(twin)
+        traps += trap
+        assert sc.last_difficulty == d
+        np.testing.assert_array_equal(layout.circles, expected.circles)
+        assert len(layout.polygons) == len(expected.polygons) and layout.start == expected.start
+    assert 8 <= traps <= 30  # Binomial(60, 0.3): mean 18
+    with pytest.raises(ValueError, match="trap_fraction=1.5"):
+        CurriculumScenario(trap_fraction=1.5)
+    with pytest.raises(ValueError, match="trap_fraction"):
+        CurriculumSchedule(trap_fraction=-0.1)
+
+
 def _curriculum_env(vec_env_cls=None, **kw):
     t = TrainConfig(n_envs=2, timesteps=10_000, checkpoint_every=0, progress=False)
     return make_train_env(
