@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeVar
 
-from carnav_env.validate import check, finite, non_negative, positive
+from carnav_env.validate import check, finite, in_range, non_negative, positive
 
 T = TypeVar("T")
 
@@ -288,7 +288,12 @@ class RewardConfig:
     Terms (values in ``info["reward_terms"]``): ``progress`` = decrease of the
     distance to the goal this step [m]; ``collision`` = −1 on collision;
     ``goal`` = +1 on reaching the goal; ``time`` = −Δt [s]; ``smoothness`` =
-    −‖a_t − a_{t−1}‖² of the normalised action.
+    −‖a_t − a_{t−1}‖² of the normalised action; ``stall`` = −Δt [s] when the car's
+    speed is below ``stall_speed`` of its maximum (standing still), else 0.
+
+    ``stall`` is a training signal against deadlocks (a deterministic policy whose speed
+    command is 0 in a state stays in that state until the time limit); its weight is 0 by
+    default, so the reward of every existing episode is unchanged.
     """
 
     progress: float = 1.0
@@ -301,6 +306,10 @@ class RewardConfig:
     """Weight of ``time`` [1/s]."""
     smoothness: float = 0.01
     """Weight of ``smoothness``."""
+    stall: float = 0.0
+    """Weight of ``stall`` [1/s] (0: off)."""
+    stall_speed: float = 0.05
+    """``stall`` counts a decision whose |speed| / ``max_speed`` is below this, in [0, 1]."""
 
     def __post_init__(self) -> None:
         o = type(self).__name__
@@ -311,7 +320,9 @@ class RewardConfig:
             goal=self.goal,
             time=self.time,
             smoothness=self.smoothness,
+            stall=self.stall,
         )
+        in_range(o, "stall_speed", self.stall_speed, 0.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from carnav_env.observation import observation_space
 from carnav_env.observe import ObservationBuilder
 from carnav_env.perception import GridSpec, PerceptionPipeline
 from carnav_env.render import render_top_down
-from carnav_env.reward import reward_terms, total_reward
+from carnav_env.reward import TERMS, reward_terms, total_reward
 from carnav_env.scenarios import Layout, Scenario, make_scenario
 from carnav_env.vehicle import integrate_with_centres, state_from_centre
 from carnav_env.world import World
@@ -206,7 +206,7 @@ class CarNavEnv(gym.Env):
         obs = self._observe()
         if self._mission is not None:
             self._breach = self._mission_breach()
-        info = self._info({t: 0.0 for t in ("progress", "collision", "goal", "time", "smoothness")})
+        info = self._info(dict.fromkeys(TERMS, 0.0))
         return obs, info
 
     def step(
@@ -276,6 +276,7 @@ class CarNavEnv(gym.Env):
             (k + 1) * cfg.physics_dt,
             act,
             self._prev_action,
+            cfg.reward.stall_speed,
         )
         self._prev_action = act
         reward = total_reward(terms, cfg.reward)

@@ -146,6 +146,28 @@ def test_driving_straight_reaches_the_goal_and_rewards_add_up():
     assert info["pose"][1] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_stall_term_charges_standing_still_only_when_weighted():
+    """``stall`` = −Δt while |speed| < stall_speed·max: a stopped car pays ``stall``·Δt on
+    top of the default reward, a car at full speed pays nothing; weight 0 changes nothing."""
+    layout = FixedScenario(_layout(target=(10.0, 0.0)))
+    plain = gym.make("CarNav-v0", scenario=layout)
+    stall = gym.make(
+        "CarNav-v0", scenario=layout, config=CarNavConfig(reward=RewardConfig(stall=0.5))
+    )
+    for env in (plain, stall):
+        env.reset(seed=0)
+    for speed, stalled in ((0.0, True), (0.02, True), (1.0, False), (1.0, False)):
+        a = np.array([speed, 0.0], np.float32)
+        _, r0, *_, i0 = plain.step(a)
+        _, r1, *_, i1 = stall.step(a)
+        dt = -i0["reward_terms"]["time"]
+        assert i1["reward_terms"]["stall"] == i0["reward_terms"]["stall"]
+        assert i0["reward_terms"]["stall"] == (-dt if stalled else 0.0)
+        assert r1 == pytest.approx(r0 - (0.5 * dt if stalled else 0.0), abs=1e-12)
+    with pytest.raises(ValueError, match="stall_speed=1.5"):
+        RewardConfig(stall_speed=1.5)
+
+
 def test_collision_terminates_with_penalty():
     env = gym.make(
         "CarNav-v0",
