@@ -226,6 +226,10 @@ def test_curriculum_scenario_mixes_in_trap_layouts_at_its_fraction():
         np.testing.assert_array_equal(layout.circles, expected.circles)
         assert len(layout.polygons) == len(expected.polygons) and layout.start == expected.start
     assert 8 <= traps <= 30  # Binomial(60, 0.3): mean 18
+    t = TrainConfig(n_envs=2, timesteps=1_000, checkpoint_every=0, progress=False)
+    venv = make_train_env(t, AgentConfig(grid=False), CurriculumSchedule(trap_fraction=0.4))
+    assert [s.trap_fraction for s in venv.get_attr("scenario")] == [0.4, 0.4]
+    venv.close()
     with pytest.raises(ValueError, match="trap_fraction=1.5"):
         CurriculumScenario(trap_fraction=1.5)
     with pytest.raises(ValueError, match="trap_fraction"):
