@@ -47,6 +47,9 @@ def ray_map(
     started = False
     if not ray.is_initialized():
         if address == "local":
+            # Ray raises its workers' niceness by 15 over the driver's by default; on a
+            # shared machine other jobs then starve them. Run them at the driver's.
+            os.environ.setdefault("RAY_worker_niceness", "0")
             env_vars = {"PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
             env_vars["OMP_NUM_THREADS"] = "1"
             ray.init(
