@@ -120,6 +120,21 @@ def _scan_clusters(points, reach, gap):  # type: ignore[no-untyped-def]
     return out[:k], labels[:k]
 
 
+@numba.njit(cache=True)
+def _nearest_per_label(cells, labels, x, y, limit, n_lab):  # type: ignore[no-untyped-def]
+    """Per label, the least distance ``hypot`` of its cells within ``limit`` of (x, y).
+
+    ``inf`` for a label with no cell that near (the track does not match it).
+    """
+    out = np.full(n_lab, np.inf)
+    for i in range(cells.shape[0]):
+        d = np.hypot(cells[i, 0] - x, cells[i, 1] - y)
+        k = labels[i]
+        if d <= limit and d < out[k]:
+            out[k] = d
+    return out
+
+
 @dataclass(frozen=True, eq=False)
 class CropObstacles:
     """Obstacle cells of the crop and their combination with the tracked obstacles.
@@ -218,22 +233,23 @@ class CropObstacles:
         rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
         rows = rows[rows[:, OBSTACLE_INDEX["valid"]] > 0.5]
         n_lab = int(labels.max()) + 1 if labels.size else 0
-        radii = [0.5 * cell] * n_lab if radii is None else [float(r) for r in radii[:n_lab]]
-        velocities = [(0.0, 0.0)] * n_lab
+        if radii is None:
+            radii = np.full(n_lab, 0.5 * cell)
+        radii = np.asarray(radii[:n_lab], dtype=np.float64)
+        velocities = np.zeros((n_lab, 2))
+        if rows.shape[0] == 0:  # the common case: nothing tracked near
+            return cells, labels, radii, velocities
         nearest = np.full(n_lab, np.inf)
         drop = np.zeros(n_lab, dtype=bool)
         disc_cells, disc_radii, disc_velocities = [], [], []
-        for x, y, vx, vy, radius, _valid in rows:
+        for x, y, vx, vy, radius, _valid in rows.tolist():
             speed = math.hypot(vx, vy)
             v_obs = (vx, vy) if self.use_velocities else (0.0, 0.0)
-            d = np.hypot(cells[:, 0] - x, cells[:, 1] - y)
-            near = d <= radius + cell
-            matched = np.unique(labels[near])
-            for k in matched:
-                dk = d[near][labels[near] == k].min()
-                if dk < nearest[k]:
-                    nearest[k] = dk
-                    velocities[k] = v_obs
+            dist = _nearest_per_label(cells, labels, x, y, radius + cell, n_lab)
+            matched = np.flatnonzero(dist < np.inf)
+            better = matched[dist[matched] < nearest[matched]]
+            nearest[better] = dist[better]
+            velocities[better] = v_obs
             if not self.track_obstacles:
                 continue
             moving = speed >= self.moving_speed
@@ -252,17 +268,15 @@ class CropObstacles:
                 disc_cells.append((x, y))
                 disc_radii.append(radius)
                 disc_velocities.append(v_obs)
-        keep = ~drop[labels]
-        cells, labels = cells[keep], labels[keep]
+        if drop.any():
+            keep = ~drop[labels]
+            cells, labels = cells[keep], labels[keep]
         if disc_cells:
             cells = np.vstack([cells, np.array(disc_cells)])
             labels = np.concatenate([labels, n_lab + np.arange(len(disc_cells))])
-        return (
-            cells,
-            labels,
-            np.array(radii + disc_radii, dtype=np.float64),
-            np.array(velocities + disc_velocities, dtype=np.float64).reshape(-1, 2),
-        )
+            radii = np.concatenate([radii, np.array(disc_radii)])
+            velocities = np.vstack([velocities, np.array(disc_velocities)])
+        return cells, labels, radii, velocities
 
 
 __all__ = ["CropObstacles", "label8"]

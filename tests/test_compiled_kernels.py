@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from controllers.crop_obstacles import label8
+from carnav_env.observation import OBSTACLE_INDEX, OBSTACLE_SLOTS
+from controllers.crop_obstacles import CropObstacles, label8
 from controllers.potential_field import goal_fade
 from controllers.route_geometry import point_at, project, tail_from
 from controllers.speed_governor import speed_governor
@@ -137,3 +138,95 @@ def test_scan_points_and_clusters_equal_their_vectorised_form():
         if len(near):
             step = np.hypot(*np.diff(near, axis=0).T)
             np.testing.assert_array_equal(labels, np.concatenate(([0], np.cumsum(step > 0.5))))
+
+
+def with_tracks_numpy(co, cells, labels, obstacles, radii=None):
+    """The formulation ``CropObstacles.with_tracks`` had before its per-label kernel."""
+    cell = co.cell
+    rows = np.asarray(obstacles, dtype=np.float64).reshape(OBSTACLE_SLOTS, -1)
+    rows = rows[rows[:, OBSTACLE_INDEX["valid"]] > 0.5]
+    n_lab = int(labels.max()) + 1 if labels.size else 0
+    radii = [0.5 * cell] * n_lab if radii is None else [float(r) for r in radii[:n_lab]]
+    velocities = [(0.0, 0.0)] * n_lab
+    nearest = np.full(n_lab, np.inf)
+    drop = np.zeros(n_lab, dtype=bool)
+    disc_cells, disc_radii, disc_velocities = [], [], []
+    for x, y, vx, vy, radius, _valid in rows:
+        speed = math.hypot(vx, vy)
+        v_obs = (vx, vy) if co.use_velocities else (0.0, 0.0)
+        d = np.hypot(cells[:, 0] - x, cells[:, 1] - y)
+        near = d <= radius + cell
+        matched = np.unique(labels[near])
+        for k in matched:
+            dk = d[near][labels[near] == k].min()
+            if dk < nearest[k]:
+                nearest[k] = dk
+                velocities[k] = v_obs
+        if not co.track_obstacles:
+            continue
+        moving = speed >= co.moving_speed
+        if moving:
+            drop[matched] = True
+        closing = co.max_speed + (speed if co.use_velocities else 0.0)
+        reach = (
+            co.rho_0
+            + closing**2 / (2.0 * co.a_max)
+            + radius
+            + co.body_radius
+            + co.half_wheelbase
+            + 2.0 * co.jacobian_step
+        )
+        if (moving or matched.size == 0) and math.hypot(x, y) <= reach:
+            disc_cells.append((x, y))
+            disc_radii.append(radius)
+            disc_velocities.append(v_obs)
+    keep = ~drop[labels]
+    cells, labels = cells[keep], labels[keep]
+    if disc_cells:
+        cells = np.vstack([cells, np.array(disc_cells)])
+        labels = np.concatenate([labels, n_lab + np.arange(len(disc_cells))])
+    return (
+        cells,
+        labels,
+        np.array(radii + disc_radii, dtype=np.float64),
+        np.array(velocities + disc_velocities, dtype=np.float64).reshape(-1, 2),
+    )
+
+
+@pytest.mark.parametrize(
+    "use_velocities,track_obstacles", [(False, True), (True, False), (True, True)]
+)
+def test_tracks_with_crop_clusters_equal_their_vectorised_form(use_velocities, track_obstacles):
+    co = CropObstacles(
+        threshold=128,
+        coords=(np.arange(64) + 0.5 - 32.0) * 0.5,
+        reach=9.0,
+        cell=0.5,
+        rho_0=3.0,
+        a_max=2.0,
+        max_speed=2.0,
+        body_radius=0.72,
+        half_wheelbase=0.4,
+        jacobian_step=0.01,
+        use_velocities=use_velocities,
+        track_obstacles=track_obstacles,
+        moving_speed=0.3,
+    )
+    width = len(OBSTACLE_INDEX)
+    for trial in range(400):
+        k = int(RNG.integers(0, 60))
+        cells = RNG.uniform(-8.0, 8.0, size=(k, 2))
+        labels = np.sort(RNG.integers(0, max(1, k // 4), size=k)).astype(np.int64)
+        obstacles = np.zeros((OBSTACLE_SLOTS, width))
+        n = int(RNG.integers(0, OBSTACLE_SLOTS + 1))
+        obstacles[:n, :2] = RNG.uniform(-10.0, 10.0, size=(n, 2))
+        obstacles[:n, 2:4] = RNG.normal(0.0, 0.6, size=(n, 2)) * (RNG.random((n, 1)) < 0.6)
+        obstacles[:n, 4] = RNG.uniform(0.2, 1.5, size=n)
+        obstacles[:n, OBSTACLE_INDEX["valid"]] = RNG.random(n) < 0.8
+        radii = RNG.uniform(0.0, 0.5, size=int(labels.max()) + 1 if k else 0)
+        for r in (None, radii) if trial % 2 else (None,):
+            got = co.with_tracks(cells, labels, obstacles.ravel(), r)
+            expected = with_tracks_numpy(co, cells, labels, obstacles.ravel(), r)
+            for a, b in zip(got, expected, strict=True):
+                assert a.dtype == b.dtype and a.shape == b.shape
+                np.testing.assert_array_equal(a, b)
