@@ -143,7 +143,8 @@ def train_imitation(
     """BC or DAgger (``agent_cfg.algo``), saving ``model.zip``, its sidecar and the dataset.
 
     The run folder ``train_cfg.out/name`` receives ``model.zip`` + ``model.json`` and
-    ``demos.npz`` + ``demos.json`` (the aggregate dataset); ``bc_log.csv`` holds the
+    ``demos.npz`` + ``demos.json`` (the aggregate dataset, also written after each
+    DAgger round but the last, so a stopped run keeps what it collected); ``bc_log.csv`` holds the
     per-epoch losses. The expert episodes use ``train_cfg.scenario`` (``random``: each
     difficulty drawn from U(0, ``im_cfg.max_difficulty``), a ``trap`` layout instead with
     probability ``trap_fraction``) and ``train_cfg.seed``.
@@ -239,12 +240,12 @@ def train_imitation(
         )
         bc_samples += len(demos) * im_cfg.epochs
         log += [{"round": r, "rows": len(demos), **row} for row in epochs]
+        if r + 1 < rounds:  # a run stopped later keeps the aggregate so far
+            _with_meta(demos, source, spec, env_used).save(run_dir / "demos.npz")
     timings["bc_total_s"] = (
         time.perf_counter() - t - sum(v for k, v in timings.items() if k.startswith("round"))
     )
-    demos.meta = {**demos.meta, **source, "rollout_spec": spec.to_dict()}
-    demos.meta.setdefault("env_config", env_used)
-    dataset_path = demos.save(run_dir / "demos.npz")
+    dataset_path = _with_meta(demos, source, spec, env_used).save(run_dir / "demos.npz")
     learner = run_dir / "learner.zip"
     for p in (learner, sidecar_path(learner)):
         p.unlink(missing_ok=True)
@@ -270,6 +271,15 @@ def train_imitation(
             fh.write(",".join(f"{row.get(k, '')}" for k in keys) + "\n")
     venv.close()
     return {**metadata, "model_path": str(model_path), "dataset_path": str(dataset_path)}
+
+
+def _with_meta(
+    demos: Demonstrations, source: dict[str, Any], spec: RolloutSpec, env_used: dict[str, Any]
+) -> Demonstrations:
+    """``demos`` with the sidecar's provenance: the reused dataset, the spec, the env."""
+    demos.meta = {**demos.meta, **source, "rollout_spec": spec.to_dict()}
+    demos.meta.setdefault("env_config", env_used)
+    return demos
 
 
 def asdict_shallow(spec: RolloutSpec) -> dict[str, Any]:

@@ -267,6 +267,35 @@ def test_dagger_aggregates_learner_visited_states(tmp_path):
     assert demos.episodes["index"][rounds == 2].tolist() == [200_000, 200_001]
 
 
+def test_a_dagger_run_stopped_in_a_later_round_keeps_the_aggregate_so_far(tmp_path, monkeypatch):
+    import controllers.imitation as imitation
+
+    calls = []
+    real = imitation.behaviour_clone
+
+    def clone_then_stop(*args, **kwargs):
+        calls.append(len(args[1]))
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # stopped in round 2's cloning
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(imitation, "behaviour_clone", clone_then_stop)
+    cfg = TrainConfig(
+        scenario="empty", curriculum=False, out=str(tmp_path), name="s", progress=False
+    )
+    with pytest.raises(KeyboardInterrupt):
+        train_imitation(
+            cfg,
+            AgentConfig(algo="dagger", grid=False),
+            ImitationConfig(episodes=2, epochs=1, rounds=3, beta_rampdown=2),
+        )
+    assert not (tmp_path / "s" / "model.zip").exists()
+    demos = Demonstrations.load(tmp_path / "s" / "demos.npz")
+    assert sorted(set(demos.episodes["round"].tolist())) == [0, 1]  # rounds 0 and 1 kept
+    assert len(demos) == calls[1]  # what round 1 cloned on
+    assert demos.meta["rollout_spec"]["seed"] == cfg.seed
+
+
 def test_behaviour_clone_rejects_mismatched_data(tmp_path):
     agent = AgentConfig(algo="bc", grid=False)
     model = make_model(agent, model_env(TrainConfig(), agent, None), seed=0)
