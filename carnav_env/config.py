@@ -288,8 +288,8 @@ class RewardConfig:
     Terms (values in ``info["reward_terms"]``): ``progress`` = decrease of the
     distance to the goal this step [m]; ``collision`` = −1 on collision;
     ``goal`` = +1 on reaching the goal; ``time`` = −Δt [s]; ``smoothness`` =
-    −‖a_t − a_{t−1}‖² of the normalised action; ``stall`` = −Δt [s] when the car's
-    speed is below ``stall_speed`` of its maximum (standing still), else 0.
+    −‖a_t − a_{t−1}‖² of the normalised action; ``stall`` = −Δt [s] when the executed
+    speed command |u1| is below ``stall_speed`` of the maximum (standing still), else 0.
 
     ``stall`` is a training signal against deadlocks (a deterministic policy whose speed
     command is 0 in a state stays in that state until the time limit); its weight is 0 by

@@ -311,36 +311,37 @@ class RoutePlanner:
         self, lat: pf.Lattice, passable: NDArray[np.bool_], goal: tuple[float, float]
     ) -> NDArray[np.float64]:
         """Passable cells near a goal inside the inflation, valued by their distance to it."""
-        r = int(math.ceil((self.lethal_radius + self.cell) / self.cell))
-        gr, gc = lat.cell_of(*goal)
-        rows, cols = np.mgrid[gr - r : gr + r + 1, gc - r : gc + r + 1]
-        rows, cols = rows.ravel(), cols.ravel()
-        ok = (rows >= 0) & (rows < lat.ny) & (cols >= 0) & (cols < lat.nx)
-        rows, cols = rows[ok], cols[ok]
-        ok = passable[rows, cols]
-        rows, cols = rows[ok], cols[ok]
-        xy = lat.centres(np.column_stack((rows, cols)))
-        d = np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1])
-        keep = d <= self.lethal_radius + self.cell
-        return np.column_stack((rows[keep], cols[keep], d[keep]))
+        return self._passable_within(lat, passable, goal, self.lethal_radius + self.cell)
 
     def _escape_cells(
         self, lat: pf.Lattice, passable: NDArray[np.bool_], start: tuple[float, float]
     ) -> NDArray[np.float64]:
         """Passable cells within ``escape_radius``, valued ``escape_weight`` × their distance."""
         cfg = self.config
-        r = int(math.ceil(cfg.escape_radius / self.cell))
-        sr, sc = lat.cell_of(*start)
-        rows, cols = np.mgrid[sr - r : sr + r + 1, sc - r : sc + r + 1]
+        cells = self._passable_within(lat, passable, start, cfg.escape_radius)
+        cells[:, 2] *= cfg.escape_weight
+        return cells
+
+    def _passable_within(
+        self,
+        lat: pf.Lattice,
+        passable: NDArray[np.bool_],
+        centre: tuple[float, float],
+        radius: float,
+    ) -> NDArray[np.float64]:
+        """``(row, col, distance)`` of the passable cells whose centres are within ``radius``."""
+        r = int(math.ceil(radius / self.cell))
+        cr, cc = lat.cell_of(*centre)
+        rows, cols = np.mgrid[cr - r : cr + r + 1, cc - r : cc + r + 1]
         rows, cols = rows.ravel(), cols.ravel()
         ok = (rows >= 0) & (rows < lat.ny) & (cols >= 0) & (cols < lat.nx)
         rows, cols = rows[ok], cols[ok]
         ok = passable[rows, cols]
         rows, cols = rows[ok], cols[ok]
         xy = lat.centres(np.column_stack((rows, cols)))
-        leg = np.hypot(xy[:, 0] - start[0], xy[:, 1] - start[1])
-        keep = leg <= cfg.escape_radius
-        return np.column_stack((rows[keep], cols[keep], cfg.escape_weight * leg[keep]))
+        d = np.hypot(xy[:, 0] - centre[0], xy[:, 1] - centre[1])
+        keep = d <= radius
+        return np.column_stack((rows[keep], cols[keep], d[keep]))
 
 
 __all__ = [
