@@ -60,7 +60,8 @@ class TrainConfig:
     timesteps: int = 2_000_000
     """Total env steps (all envs together)."""
     max_minutes: float = 0.0
-    """Stop after this wall time [min] (0: no limit)."""
+    """Stop after this much learning wall time [min] (0: no limit). Set-up before learning
+    (envs, model, initial weights) is not counted; the sidecar records it as ``setup_s``."""
     n_envs: int = 8
     """Number of in-process envs (DummyVecEnv)."""
     seed: int = 0
@@ -214,6 +215,7 @@ def train(
     Returns:
         The trained model, the run folder, the model path and the saved metadata.
     """
+    t_setup = time.perf_counter()
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
 
     from controllers.callbacks import CurriculumCallback, ProgressCallback
@@ -275,6 +277,7 @@ def train(
         "scenario_options": dict(scenario_options or {}),
         "seed": train_cfg.seed,
         "timesteps_done": int(model.num_timesteps),
+        "setup_s": round(t0 - t_setup, 2),
         "elapsed_s": round(elapsed, 1),
         "stopped_by_time_limit": progress.stopped_by_time,
         "final_level": curriculum.level if curriculum else None,

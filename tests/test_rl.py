@@ -366,6 +366,7 @@ def test_training_is_seeded_and_saves_model_with_sidecar(tmp_path):
     assert r1.model_path == tmp_path / "a" / "model.zip" and r1.model_path.is_file()
     meta = json.loads(sidecar_path(r1.model_path).read_text())
     assert meta["algo"] == "ppo" and meta["seed"] == 3 and meta["timesteps_done"] >= 256
+    assert meta["setup_s"] > 0 and meta["elapsed_s"] > 0  # set-up and learning, apart
     assert meta["env_id"] == "CarNav-fast-v0" and meta["env_config"]["decision_hz"] == 10.0
     assert AgentConfig.from_dict(meta["agent_config"]).n_steps == 64
     assert TrainConfig(**meta["train_config"]).seed == 3
