@@ -74,8 +74,13 @@ class EvaluateOptions:
     """First random-layout seed."""
     dynamic_layouts: int = 20
     """Layouts per dynamic scenario (crossing, moving-target, dynamic; 0 skips them)."""
+    dynamic_seed: int = 200_000
+    """First seed of each dynamic scenario's layouts."""
     trap_layouts: int = 100
     """Trap layouts (pockets, off-axis gaps, disc curtains, corridors; 0 skips them)."""
+    trap_seed: int = 300_000
+    """First trap-layout seed (a validation suite for choosing between models takes seeds
+    apart from the reported ones, e.g. --seed 400000 --trap-seed 500000)."""
     examples: int = 3
     """Random examples in trajectories.png."""
     chunk_size: int = 10
@@ -146,7 +151,9 @@ def run(args: argparse.Namespace) -> int:
             opts.layouts_per_difficulty,
             opts.seed,
             dynamic_layouts=opts.dynamic_layouts,
+            dynamic_seed=opts.dynamic_seed,
             trap_layouts=opts.trap_layouts,
+            trap_seed=opts.trap_seed,
         )
         env_config = None
         if opts.config:

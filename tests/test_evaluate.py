@@ -384,9 +384,22 @@ def test_cli_evaluate_end_to_end(tmp_path, capsys):
         assert next(csv.reader(fh))[:4] == ["policy", "group", "n", "success_rate"]
 
 
+def test_cli_evaluate_trap_and_dynamic_seeds_choose_the_layouts(tmp_path):
+    # a validation suite takes seeds apart from the reported ones
+    args = ["evaluate", "--policy", "random", "--paper-scenarios", "--difficulties"]
+    args += ["--dynamic-layouts", "1", "--dynamic-seed", "7", "--trap-layouts", "2"]
+    args += ["--trap-seed", "400000", "--no-plots", "--no-progress", "--out", str(tmp_path)]
+    assert main(args) == 0
+    with (tmp_path / "episodes.csv").open() as fh:
+        seeds = {(e["group"], int(e["seed"])) for e in csv.DictReader(fh)}
+    assert {s for g, s in seeds if g == "trap"} == {400000, 400001}
+    assert {s for g, s in seeds if g != "trap"} == {7}
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
+        (["--trap-seed", "-1"], "SuiteConfig.trap_seed=-1 is invalid"),
         (["--policy", "x=missing.zip"], "no model file at 'missing.zip'; accepted: "),
         (["--policy", "potental-field"], "unknown policy 'potental-field'; accepted: "),
         (["--paper-scenarios", "nope"], "paper_scenarios=('nope',) is invalid"),
