@@ -428,29 +428,41 @@ def test_ray_fan_out_matches_local():
     assert _strip(remote) == _strip(local)
 
 
-def test_committed_ppo_table_rows_reproduce():
-    """A few committed PPO episodes re-run to the same outcome (else the table is stale)."""
+@pytest.mark.parametrize(
+    ("model_name", "episodes_csv", "label", "groups"),
+    [
+        ("ppo_random.zip", "episodes.csv", "ppo", ("random",)),
+        ("ppo_grid.zip", "grid/ppo_grid_r3/episodes.csv", "ppo_grid", ("random", "trap")),
+    ],
+)
+def test_committed_rl_table_rows_reproduce(model_name, episodes_csv, label, groups):
+    """Committed RL episodes re-run to the same outcome (else the table is stale): the first,
+    middle and last of each group, plus the first failure of each group."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
-    model = root / "ppo_random.zip"
+    model = root / model_name
     if not model.is_file():
-        pytest.skip("no committed PPO model")
-    with (root / "episodes.csv").open() as fh:
-        rows = [r for r in csv.DictReader(fh) if r["policy"] == "ppo" and r["group"] == "random"]
-    picks = [rows[0], rows[len(rows) // 2], rows[-1]]
+        pytest.skip(f"no committed model {model_name}")
+    with (root / episodes_csv).open() as fh:
+        rows = list(csv.DictReader(fh))
+    picks = []
+    for group in groups:
+        mine = [r for r in rows if r["policy"] == label and r["group"] == group]
+        failed = [r for r in mine if r["outcome"] != "success"]
+        picks += [mine[0], mine[len(mine) // 2], mine[-1], *failed[:1]]
     specs = [
         EpisodeSpec(
             int(r["index"]),
-            "random",
-            "random",
+            r["group"],
+            r["scenario"],
             (("difficulty", float(r["difficulty"])),),
             int(r["seed"]),
             float(r["difficulty"]),
         )
         for r in picks
     ]
-    recs = run_chunk(PolicySpec("ppo", str(model), picks[0]["env_id"]), specs)
+    recs = run_chunk(PolicySpec(label, str(model), picks[0]["env_id"]), specs)
     for r, rec in zip(picks, recs, strict=True):
         assert (rec["outcome"], rec["steps"]) == (r["outcome"], int(r["steps"])), (
             "benchmarks/results is stale: re-run the commands in benchmarks/results/README.md"
