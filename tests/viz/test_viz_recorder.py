@@ -356,6 +356,9 @@ _CHILD = textwrap.dedent(
     from carnav_env.scenarios import Layout
     from carnav_env.viz import open_recorder
     mode, path = sys.argv[1], sys.argv[2]
+    # Python keeps SIGINT ignored when it inherits it so (a job started with & by a shell
+    # without job control): install Ctrl-C's usual handler, so the test does not depend on it
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     layout = Layout(np.zeros((0, 3)), (), (0, 0, 0), (5, 5), (-1, -1, 6, 6))
     rec = open_recorder(path)
     rec.begin_episode(layout, CarNavConfig())
