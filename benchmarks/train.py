@@ -101,6 +101,9 @@ def run(args: argparse.Namespace) -> int:
         f"final level {md['final_level']}, success (last 100) {md['final_success_rate_100']}"
     )
     print(f"model: {result.model_path}\nsettings: {sidecar_path(result.model_path)}")
+    curve = result.run_dir / "progress.png"
+    if curve.is_file():
+        print(f"learning curve: {curve}")
     return 0
 
 

@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from controllers.training_plot import PROGRESS_COLUMNS
+
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
@@ -112,9 +114,7 @@ class ProgressCallback(BaseCallback):
         self.t0 = time.perf_counter()
         self.bar = tqdm(total=self.total, unit="step", disable=not self.show, smoothing=0.05)
         if self.csv_path is not None:
-            self.csv_path.write_text(
-                "timesteps,elapsed_s,level,success_rate,ep_rew_mean,ep_len_mean\n"
-            )
+            self.csv_path.write_text(",".join(PROGRESS_COLUMNS) + "\n")
 
     def _on_step(self) -> bool:
         self.bar.update(self.training_env.num_envs)

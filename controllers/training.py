@@ -199,7 +199,9 @@ def train(
     command: str | None = None,
     finetune: FineTuneConfig | None = None,
 ) -> TrainResult:
-    """Train an agent and save ``model.zip`` plus its ``model.json`` sidecar.
+    """Train an agent and save ``model.zip``, its ``model.json`` sidecar and its learning curve.
+
+    The curve is ``progress.csv`` and ``progress.png`` (:mod:`controllers.training_plot`).
 
     Args:
         train_cfg: Run settings.
@@ -220,6 +222,7 @@ def train(
 
     from controllers.callbacks import CurriculumCallback, ProgressCallback
     from controllers.rl import make_model, set_torch_threads
+    from controllers.training_plot import plot_training_progress
 
     schedule = schedule or CurriculumSchedule()
     finetune = finetune or FineTuneConfig()
@@ -294,6 +297,7 @@ def train(
         metadata["finetune_summary"] = finetune_summary(guards)
     sidecar_path(model_path).write_text(json.dumps(metadata, indent=2, default=json_default))
     venv.close()
+    plot_training_progress(run_dir / "progress.csv", run_dir / "progress.png", name)
     return TrainResult(model, run_dir, model_path, metadata)
 
 

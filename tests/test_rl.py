@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from PIL import Image
 
 import carnav_env  # noqa: F401
 from benchmarks.cli import main
@@ -371,6 +372,8 @@ def test_training_is_seeded_and_saves_model_with_sidecar(tmp_path):
     assert AgentConfig.from_dict(meta["agent_config"]).n_steps == 64
     assert TrainConfig(**meta["train_config"]).seed == 3
     assert (tmp_path / "a" / "progress.csv").read_text().startswith("timesteps,")
+    curve = np.asarray(Image.open(tmp_path / "a" / "progress.png").convert("L"))
+    assert curve.shape[0] > 300 and curve.std() > 5.0  # drawn, not a blank canvas
 
 
 def test_loaded_policy_matches_model_single_and_batched(tmp_path):
